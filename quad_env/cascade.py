@@ -1,0 +1,212 @@
+"""The compiled cascade: the zero-order Sugeno PD law of Eq. 14 (or a PID law) in the paper's
+structure (PAPER_NOTES section 2): altitude and position loops give desired accelerations, the
+nonholonomic constraints (Eq. 7) give the desired roll and pitch, and the attitude loops give
+the torques.
+
+This module is the core both the env's ``gains``/``residual`` modes and the controllers of
+:mod:`baselines` run.  User-facing objects (gain sets, ``FLCCascade``, the PID) live in
+``baselines``; they hand the core a :class:`CascadeSpec`.
+
+Loop order everywhere (the U order of Eq. 4, then the position loops)::
+
+    0 z      (altitude: desired vertical acceleration v_z)
+    1 roll   (U2)
+    2 pitch  (U3)
+    3 yaw    (U4)
+    4 x      (desired acceleration v_x)
+    5 y      (desired acceleration v_y)
+
+Each loop has three gains: ``(Ge, Gde, GU)`` for the fuzzy law, ``(Kp, Ki, Kd)`` for the PID.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+LOOPS = ("z", "roll", "pitch", "yaw", "x", "y")
+LAW_FLC = 0
+LAW_PID = 1
+LAW_NONE = 2  # no cascade: U comes from outside (the env's direct mode)
+
+#: The paper's gains (Section 5), rows in LOOPS order, columns (Ge, Gde, GU).
+PAPER_FLC_GAINS = np.array(
+    [[30.0, 13.0, 15.0], [1.0, 1.0, 2.0], [1.0, 1.0, 2.0], [1.0, 1.0, 3.0], [1.0, 1.0, 4.0], [1.0, 1.0, 4.0]]
+)
+PAPER_FLC_GAINS.setflags(write=False)
+
+#: Rule table of Eq. 14 (PAPER_NOTES section 1): rows e = N, Z, P; columns de = N, Z, P.
+RULES = np.array([[-1.0, -1.0, 0.0], [-1.0, 0.0, 1.0], [0.0, 1.0, 1.0]])
+RULES.setflags(write=False)
+
+# controller constants array (see CascadeSpec.constants)
+CC_MASS, CC_GRAVITY, CC_DT, CC_MF_SCALE, CC_TILT, CC_INTEGRAL, CC_THRUST_FLOOR = range(7)
+N_CC = 7
+#: memory per vehicle: previous desired roll and pitch, then six PID integrals
+MEM_SIZE = 8
+
+_jit = nb.njit(cache=True, error_model="numpy")
+
+
+@_jit
+def _memberships(v, scale):
+    """N, Z, P memberships after clipping to [-25, 25] * scale (breakpoints +-3 * scale)."""
+    lim = 25.0 * scale
+    b = 3.0 * scale
+    v = min(max(v, -lim), lim)
+    if v <= -b:
+        return 1.0, 0.0, 0.0
+    if v < 0.0:
+        return -v / b, 1.0 + v / b, 0.0
+    if v < b:
+        return 0.0, 1.0 - v / b, v / b
+    return 0.0, 0.0, 1.0
+
+
+@_jit
+def sugeno_pd_scalar(e, de, scale):
+    """Eq. 14: zero-order Sugeno, product AND, weighted average, output in [-1, 1]."""
+    en, ez, ep = _memberships(e, scale)
+    dn, dz, dp = _memberships(de, scale)
+    # rule table RULES, written out: rows e, columns de
+    num = (en * dn) * -1.0 + (en * dz) * -1.0 + (ez * dn) * -1.0 + (ez * dp) * 1.0 + (ep * dz) * 1.0 + (ep * dp) * 1.0
+    den = en * dn + en * dz + en * dp + ez * dn + ez * dz + ez * dp + ep * dn + ep * dz + ep * dp
+    return num / den
+
+
+@nb.njit(cache=True)
+def sugeno_pd_array(e, de, scale, out):
+    for i in range(e.size):
+        out[i] = sugeno_pd_scalar(e[i], de[i], scale)
+
+
+@_jit
+def _law(law, row, e, de, gains, gu_scale, residual, integ, cc):
+    if law == LAW_FLC:
+        return gains[row, 2] * gu_scale * sugeno_pd_scalar(gains[row, 0] * e, gains[row, 1] * de, cc[CC_MF_SCALE]) + residual
+    lim = cc[CC_INTEGRAL]
+    integ[row] = min(max(integ[row] + e * cc[CC_DT], -lim), lim)
+    return gu_scale * (gains[row, 0] * e + gains[row, 1] * integ[row] + gains[row, 2] * de) + residual
+
+
+@_jit
+def wrap_angle(a):
+    """a wrapped to [-pi, pi); exact (a itself) for |a| < pi."""
+    if -math.pi <= a < math.pi:
+        return a
+    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+
+
+@_jit
+def cascade_law(law, f, prev_phi_d, prev_theta_d, first, gains, gu, res, integ, cc):
+    """One update of the cascade from the error features ``f`` (see ``error_features``).
+
+    ``gu``/``res`` are 6-tuples: a multiplier on each loop's output gain and an additive
+    correction to each loop's output (both in LOOPS order).  ``first`` zeroes the desired-angle
+    rates (no previous desired angle yet).  Returns (U1, U2, U3, U4, phi_d, theta_d).
+    """
+    ex, ey, ez, evx, evy, evz, epsi, edpsi, phi, theta, dphi, dtheta, spd, cpd = f
+    m = cc[CC_MASS]
+    v_z = _law(law, 0, ez, evz, gains, gu[0], res[0], integ, cc)
+    v_x = _law(law, 4, ex, evx, gains, gu[4], res[4], integ, cc)
+    v_y = _law(law, 5, ey, evy, gains, gu[5], res[5], integ, cc)
+    # altitude with gravity compensation; the tilt factor is floored at 0.1 (84 deg) so that it
+    # stays finite when the vehicle is on its side
+    tilt = max(math.cos(phi) * math.cos(theta), 0.1)
+    u1 = m * (cc[CC_GRAVITY] + v_z) / tilt
+    # the thrust that converts desired accelerations into Eq. 5's virtual inputs, floored so the
+    # inversion stays defined when the altitude loop asks for (near) zero thrust
+    u1s = max(u1, cc[CC_THRUST_FLOOR] * m * cc[CC_GRAVITY], 1e-9)
+    # Eq. 5 solved for the virtual inputs so that x'' = Ux U1 / m equals v_x
+    ux = m * v_x / u1s
+    uy = m * v_y / u1s
+    # Eq. 7, arcsin arguments clipped to [-1, 1]
+    phi_d = math.asin(min(max(ux * spd - uy * cpd, -1.0), 1.0))
+    theta_d = math.asin(min(max((ux * cpd + uy * spd) / max(math.cos(phi_d), 1e-9), -1.0), 1.0))
+    lim = cc[CC_TILT]
+    phi_d = min(max(phi_d, -lim), lim)
+    theta_d = min(max(theta_d, -lim), lim)
+    if first:
+        dphi_d = 0.0
+        dtheta_d = 0.0
+    else:  # backward difference (PAPER_NOTES section 2: the desired-angle rates)
+        dphi_d = (phi_d - prev_phi_d) / cc[CC_DT]
+        dtheta_d = (theta_d - prev_theta_d) / cc[CC_DT]
+    u2 = _law(law, 1, phi_d - phi, dphi_d - dphi, gains, gu[1], res[1], integ, cc)
+    u3 = _law(law, 2, theta_d - theta, dtheta_d - dtheta, gains, gu[2], res[2], integ, cc)
+    u4 = _law(law, 3, epsi, edpsi, gains, gu[3], res[3], integ, cc)
+    return u1, u2, u3, u4, phi_d, theta_d
+
+
+@_jit
+def error_features(x, ref):
+    """The cascade's inputs from a 12-state tuple and a reference row
+    ``[x_d, y_d, z_d, psi_d, dx_d, dy_d, dz_d, dpsi_d]`` (errors are X_d - X)."""
+    return (
+        ref[0] - x[6], ref[1] - x[8], ref[2] - x[10],
+        ref[4] - x[7], ref[5] - x[9], ref[6] - x[11],
+        wrap_angle(ref[3] - x[4]), ref[7] - x[5],
+        x[0], x[2], x[1], x[3],
+        math.sin(ref[3]), math.cos(ref[3]),
+    )  # fmt: skip
+
+
+@nb.njit(cache=True)
+def cascade_batch(law, feats, prev, first, gains, cc, integ, u_out, ang_out):
+    """The cascade on N feature rows (shape (N, 14)) with one gain set: U in u_out (N, 4),
+    desired (phi_d, theta_d) in ang_out (N, 2).  ``prev`` (N, 2), ``integ`` (N, 6) updated."""
+    ones = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+    zeros = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for i in range(feats.shape[0]):
+        r = feats[i]
+        f = (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12], r[13])
+        u1, u2, u3, u4, pd, td = cascade_law(law, f, prev[i, 0], prev[i, 1], first[i], gains, ones, zeros, integ[i], cc)
+        u_out[i, 0] = u1
+        u_out[i, 1] = u2
+        u_out[i, 2] = u3
+        u_out[i, 3] = u4
+        ang_out[i, 0] = pd
+        ang_out[i, 1] = td
+
+
+@dataclass(frozen=True)
+class CascadeSpec:
+    """What the compiled core needs to run a cascade controller.
+
+    ``law`` is ``LAW_FLC`` or ``LAW_PID``; ``gains`` has shape (6, 3) in ``LOOPS`` order;
+    ``mass``/``gravity`` are the controller's model of the vehicle (kg, m/s^2);
+    ``membership_scale`` is 1 for PAPER_NOTES' default reading of the membership functions and
+    4 for the "x4" reading; ``tilt_limit`` (rad) clips the desired roll and pitch;
+    ``integral_limit`` bounds each PID integral (error x s); ``thrust_floor`` (a fraction of the
+    hover thrust m g) floors the U1 that converts desired accelerations into Eq. 5's virtual
+    inputs, so the inversion stays defined when the altitude loop asks for near-zero thrust
+    (0 is the literal reading; 0.5 the default, see README "Fidelity to the paper").
+    """
+
+    law: int
+    gains: np.ndarray
+    mass: float
+    gravity: float = 9.81
+    membership_scale: float = 1.0
+    tilt_limit: float = math.pi / 2
+    integral_limit: float = math.inf
+    thrust_floor: float = 0.5
+
+    def __post_init__(self) -> None:
+        g = np.asarray(self.gains, dtype=np.float64)
+        if g.shape != (6, 3) or not np.all(np.isfinite(g)):
+            raise ValueError(f"gains must be a finite array of shape (6, 3) (loops {LOOPS}), got shape {g.shape}")
+        object.__setattr__(self, "gains", np.ascontiguousarray(g))
+        if self.law not in (LAW_FLC, LAW_PID):
+            raise ValueError(f"law must be LAW_FLC (0) or LAW_PID (1), got {self.law!r}")
+
+    def constants(self, dt: float) -> np.ndarray:
+        """The controller-constant array of the core, for control period ``dt`` (s)."""
+        cc = np.zeros(N_CC)
+        cc[CC_MASS], cc[CC_GRAVITY], cc[CC_DT] = self.mass, self.gravity, dt
+        cc[CC_MF_SCALE], cc[CC_TILT], cc[CC_INTEGRAL] = self.membership_scale, self.tilt_limit, self.integral_limit
+        cc[CC_THRUST_FLOOR] = self.thrust_floor
+        return cc

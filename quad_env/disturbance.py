@@ -1,0 +1,223 @@
+"""Disturbances: additive terms on the six acceleration rows of Eq. 13 (the delta of Eq. 9).
+
+A disturbance is an object; objects compose with ``+``.  Each one lowers to a small table of
+*terms* that the compiled core evaluates at every Runge-Kutta stage, so a disturbance costs the
+same whether it is flown by :func:`quad_env.simulate`, the single env or the vector env.
+
+Rows are named ``"phi", "theta", "psi"`` (rad/s^2, the angular acceleration rows) and
+``"x", "y", "z"`` (m/s^2).  The paper's pulse acts on all six (PAPER_NOTES section 4).
+
+Bring your own: subclass :class:`Disturbance` and implement ``terms()`` returning an array of
+shape ``(K, TERM_SIZE)`` built with :func:`gaussian_term` / :func:`box_term`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quad_env._validation import check_number, unknown_name_message
+
+ROWS = ("phi", "theta", "psi", "x", "y", "z")
+#: A term is [kind, t_start, t_end, center, width, d_phi, d_theta, d_psi, d_x, d_y, d_z].
+TERM_SIZE = 11
+KIND_GAUSSIAN = 0.0  # amplitude * exp(-(t - center)^2 / (2 width^2)) for t_start <= t < t_end
+KIND_BOX = 1.0  # amplitude for t_start <= t < t_end
+KIND_NONE = -1.0  # padding
+
+
+def _row_vector(rows: Sequence[str], amplitude: float | Sequence[float], argument: str) -> np.ndarray:
+    if isinstance(rows, str):
+        rows = (rows,)
+    rows = tuple(rows)
+    if not rows:
+        raise ValueError(f"{argument}: rows must name at least one of {ROWS}")
+    for r in rows:
+        if r not in ROWS:
+            raise ValueError(unknown_name_message(f"{argument} row", r, ROWS))
+    if len(set(rows)) != len(rows):
+        raise ValueError(f"{argument}: rows must not repeat, got {rows}")
+    amp = np.asarray(amplitude, dtype=np.float64)
+    if amp.ndim == 0:
+        amp = np.full(len(rows), float(amp))
+    if amp.shape != (len(rows),):
+        raise ValueError(f"{argument}: amplitude must be one number or one per row ({len(rows)}), got shape {amp.shape}")
+    if not np.all(np.isfinite(amp)):
+        raise ValueError(f"{argument}: amplitude must be finite, got {amp}")
+    vec = np.zeros(6)
+    for r, a in zip(rows, amp):
+        vec[ROWS.index(r)] = a
+    return vec
+
+
+def gaussian_term(vec6: np.ndarray, center: float, width: float, start: float = -math.inf, end: float = math.inf) -> np.ndarray:
+    return np.array([KIND_GAUSSIAN, start, end, center, width, *vec6], dtype=np.float64)
+
+
+def box_term(vec6: np.ndarray, start: float = -math.inf, end: float = math.inf) -> np.ndarray:
+    return np.array([KIND_BOX, start, end, 0.0, 1.0, *vec6], dtype=np.float64)
+
+
+class Disturbance:
+    """Base class.  ``terms()`` gives the compiled form; ``d(t)`` evaluates it (shape (..., 6))."""
+
+    def terms(self) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __add__(self, other: Disturbance) -> Disturbance:
+        if not isinstance(other, Disturbance):
+            return NotImplemented
+        return Composite((self, other))
+
+    def __call__(self, t: float | np.ndarray) -> np.ndarray:
+        """The six acceleration terms at time(s) ``t``: shape ``t.shape + (6,)``."""
+        return evaluate_terms(self.terms(), np.asarray(t, dtype=np.float64))
+
+    def active_window(self) -> tuple[float, float] | None:
+        """The time span where the disturbance is non-negligible (for shading figures)."""
+        lo, hi = math.inf, -math.inf
+        for term in self.terms():
+            if term[0] == KIND_GAUSSIAN:
+                lo, hi = min(lo, term[3] - 3 * term[4]), max(hi, term[3] + 3 * term[4])
+            elif term[0] == KIND_BOX:
+                lo, hi = min(lo, term[1]), max(hi, term[2])
+        return None if lo > hi else (lo, hi)
+
+
+def evaluate_terms(terms: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """NumPy evaluation of a term table, the same formulas as the compiled core."""
+    out = np.zeros(t.shape + (6,))
+    for term in terms:
+        kind, start, end, center, width = term[:5]
+        inside = (t >= start) & (t < end)
+        if kind == KIND_GAUSSIAN:
+            shape = np.exp(-((t - center) ** 2) / (2.0 * width * width)) * inside
+        elif kind == KIND_BOX:
+            shape = inside.astype(np.float64)
+        else:
+            continue
+        out += shape[..., None] * term[5:]
+    return out
+
+
+@dataclass(frozen=True)
+class NoDisturbance(Disturbance):
+    """delta = 0."""
+
+    def terms(self) -> np.ndarray:
+        return np.zeros((0, TERM_SIZE))
+
+
+@dataclass(frozen=True)
+class GaussianPulse(Disturbance):
+    """The paper's pulse ``delta(t) = A exp(-(t - c)^2 / (2 b^2))`` (Section 5, PAPER_NOTES 4).
+
+    ``amplitude`` is one number for every row, or one per row in ``rows``.
+    """
+
+    amplitude: float | tuple[float, ...] = 1.0
+    center: float = 30.0  #: s
+    width: float = 1.0  #: s, the b of the formula
+    rows: tuple[str, ...] = ROWS
+
+    def __post_init__(self) -> None:
+        check_number("GaussianPulse center", self.center)
+        check_number("GaussianPulse width", self.width, low=0.0, low_open=True)
+        object.__setattr__(self, "_vec", _row_vector(self.rows, self.amplitude, "GaussianPulse"))
+
+    def terms(self) -> np.ndarray:
+        return gaussian_term(self._vec, self.center, self.width)[None, :]
+
+
+@dataclass(frozen=True)
+class ConstantWind(Disturbance):
+    """A constant acceleration (m/s^2 on x, y, z) from ``start`` to ``end`` (s): steady wind."""
+
+    acceleration: tuple[float, float, float] = (0.5, 0.0, 0.0)
+    start: float = 0.0
+    end: float = math.inf
+
+    def __post_init__(self) -> None:
+        check_number("ConstantWind start", self.start)
+        if not (self.end > self.start):
+            raise ValueError(f"ConstantWind end must be > start ({self.start}), got {self.end!r}")
+        object.__setattr__(self, "_vec", _row_vector(("x", "y", "z"), self.acceleration, "ConstantWind"))
+
+    def terms(self) -> np.ndarray:
+        return box_term(self._vec, self.start, self.end)[None, :]
+
+
+@dataclass(frozen=True)
+class RandomGusts(Disturbance):
+    """``count`` Gaussian gusts at seeded random times, directions and strengths.
+
+    Gust ``i`` is centred uniformly in ``[t_min, t_max]``, lasts ``width`` s (uniform in the
+    ``width`` range), and points along a uniformly random unit vector over ``rows`` with a
+    magnitude uniform in ``[0, amplitude]``.  The same ``seed`` always gives the same gusts.
+    """
+
+    seed: int = 0
+    count: int = 3
+    amplitude: float = 1.0  #: largest gust magnitude (m/s^2 or rad/s^2)
+    t_min: float = 0.0
+    t_max: float = 20.0
+    width: tuple[float, float] = (0.3, 1.5)
+    rows: tuple[str, ...] = ("x", "y", "z")
+    _terms: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        check_number("RandomGusts seed", self.seed, low=0, integer=True)
+        check_number("RandomGusts count", self.count, low=0, integer=True)
+        check_number("RandomGusts amplitude", self.amplitude, low=0.0)
+        check_number("RandomGusts t_min", self.t_min)
+        if not self.t_max >= self.t_min:
+            raise ValueError(f"RandomGusts t_max must be >= t_min ({self.t_min}), got {self.t_max!r}")
+        if len(self.width) != 2 or not (0 < self.width[0] <= self.width[1]):
+            raise ValueError(f"RandomGusts width must be (low, high) with 0 < low <= high, got {self.width!r}")
+        mask = _row_vector(self.rows, 1.0, "RandomGusts")
+        rng = np.random.default_rng(int(self.seed))
+        terms = []
+        for _ in range(int(self.count)):
+            center = rng.uniform(self.t_min, self.t_max)
+            width = rng.uniform(*self.width)
+            direction = rng.normal(size=6) * mask
+            direction /= max(np.linalg.norm(direction), 1e-12)
+            terms.append(gaussian_term(direction * rng.uniform(0.0, self.amplitude), center, width))
+        object.__setattr__(self, "_terms", np.array(terms).reshape(-1, TERM_SIZE))
+
+    def terms(self) -> np.ndarray:
+        return self._terms
+
+
+@dataclass(frozen=True)
+class Composite(Disturbance):
+    """The sum of several disturbances (what ``a + b`` builds)."""
+
+    parts: tuple[Disturbance, ...]
+
+    def terms(self) -> np.ndarray:
+        if not self.parts:
+            return np.zeros((0, TERM_SIZE))
+        return np.concatenate([p.terms() for p in self.parts], axis=0)
+
+
+def resolve_disturbance(value: Disturbance | None, argument: str = "disturbance") -> Disturbance:
+    if value is None:
+        return NoDisturbance()
+    if isinstance(value, Disturbance):
+        return value
+    raise TypeError(f"{argument} must be a quad_env.disturbance.Disturbance or None, got {type(value).__name__}")
+
+
+def stack_terms(disturbances: Sequence[Disturbance], min_terms: int = 1) -> np.ndarray:
+    """Term tables of several envs padded to one array of shape (N, K, TERM_SIZE)."""
+    tables = [d.terms() for d in disturbances]
+    k = max([min_terms] + [len(t) for t in tables])
+    out = np.zeros((len(tables), k, TERM_SIZE))
+    out[:, :, 0] = KIND_NONE
+    for i, t in enumerate(tables):
+        out[i, : len(t)] = t
+    return out

@@ -1,0 +1,152 @@
+"""Scenarios: a trajectory, an initial state, a disturbance and a duration.
+
+The paper's four (Section 5, PAPER_NOTES section 5) are registered by name::
+
+    paper-step, paper-helix, paper-ellipse, paper-ellipse-disturbed
+
+:class:`TaskDistribution` draws random scenarios (and parameter perturbations) for training and
+held-out evaluation; it is the env's default task.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quad_env._validation import check_array, check_number, unknown_name_message
+from quad_env.disturbance import Disturbance, GaussianPulse, NoDisturbance, RandomGusts, resolve_disturbance
+from quad_env.params import QuadParams
+from quad_env.trajectory import Ellipse, Helix, Mixture, Setpoint, check_trajectory
+
+deg = math.radians
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One flight: ``trajectory`` from ``initial_state`` (Eq. 10 order, shape (12,)) for
+    ``duration`` seconds under ``disturbance``."""
+
+    name: str
+    trajectory: object
+    initial_state: np.ndarray = field(default_factory=lambda: np.zeros(12))
+    disturbance: Disturbance = field(default_factory=NoDisturbance)
+    duration: float = 20.0
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        check_trajectory(self.trajectory, f"scenario {self.name!r} trajectory")
+        object.__setattr__(self, "initial_state", check_array(f"scenario {self.name!r} initial_state", self.initial_state, (12,)))
+        object.__setattr__(self, "disturbance", resolve_disturbance(self.disturbance, f"scenario {self.name!r} disturbance"))
+        check_number(f"scenario {self.name!r} duration", self.duration, low=0.0, low_open=True)
+
+    def with_disturbance(self, disturbance: Disturbance) -> Scenario:
+        return Scenario(self.name, self.trajectory, self.initial_state, disturbance, self.duration, self.description)
+
+
+_ELLIPSE_IC = np.array([deg(5), 0, deg(7), 0, 0, 0, 0.5, 0.2, 1, 0, 2, 0], dtype=np.float64)
+
+PAPER_SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario("paper-step", Setpoint(0.5, 0.5, 3.0, deg(160)), duration=20.0,
+                 description="Fig. 5: from rest at the origin to (0.5, 0.5, 3) m, psi 160 deg"),
+        Scenario("paper-helix", Helix(), duration=20.0,
+                 description="Figs 6-9: helix x=0.2 sin((t+pi)/2), y=0.2 sin((t+pi)/2+1), z=t, psi 60 deg"),
+        Scenario("paper-ellipse", Ellipse(), _ELLIPSE_IC, duration=60.0,
+                 description="Figs 10-12: large ellipse from IC [5deg,0,7deg,0,0,0,0.5,0.2,1,0,2,0], psi 90 deg"),
+        Scenario("paper-ellipse-disturbed", Ellipse(), _ELLIPSE_IC, GaussianPulse(1.0, 30.0, 1.0), duration=60.0,
+                 description="Figs 13-15: the ellipse with the Gaussian pulse (A=1, c=30 s, b=1 s) on all six rows"),
+    )
+}  # fmt: skip
+
+
+def get_scenario(name: str | Scenario) -> Scenario:
+    """A paper scenario by name (or a Scenario, returned as is)."""
+    if isinstance(name, Scenario):
+        return name
+    if not isinstance(name, str) or name not in PAPER_SCENARIOS:
+        raise ValueError(unknown_name_message("scenario", name, PAPER_SCENARIOS))
+    return PAPER_SCENARIOS[name]
+
+
+def _range(name: str, bounds) -> tuple[float, float]:
+    if len(bounds) != 2 or not all(math.isfinite(b) for b in bounds) or bounds[0] > bounds[1]:
+        raise ValueError(f"{name} must be a (low, high) pair of finite numbers with low <= high, got {bounds!r}")
+    return float(bounds[0]), float(bounds[1])
+
+
+@dataclass(frozen=True)
+class ParamRandomization:
+    """Domain randomisation: each scale uniform in its range, applied by QuadParams.perturbed."""
+
+    mass_scale: tuple[float, float] = (0.8, 1.2)
+    inertia_scale: tuple[float, float] = (0.8, 1.2)
+    drag_scale: tuple[float, float] = (0.5, 2.0)
+
+    def __post_init__(self) -> None:
+        for name in ("mass_scale", "inertia_scale", "drag_scale"):
+            lo, _ = _range(f"ParamRandomization {name}", getattr(self, name))
+            if lo <= 0:
+                raise ValueError(f"ParamRandomization {name} must be > 0, got {getattr(self, name)!r}")
+
+    def sample(self, base: QuadParams, rng: np.random.Generator) -> QuadParams:
+        return base.perturbed(
+            mass_scale=float(rng.uniform(*self.mass_scale)),
+            inertia_scale=tuple(float(v) for v in rng.uniform(*self.inertia_scale, size=3)),
+            drag_scale=float(rng.uniform(*self.drag_scale)),
+        )
+
+
+@dataclass(frozen=True)
+class TaskDistribution:
+    """Random tasks: a trajectory from ``trajectories``, an initial state near the reference,
+    and (with probability ``disturbance_probability``) seeded random gusts plus, with probability
+    ``pulse_probability``, a paper-style Gaussian pulse at a random time.
+
+    The initial position is the reference's start plus a uniform offset of up to
+    ``position_offset`` m per axis; the attitude is uniform within ``attitude_offset`` rad.
+    """
+
+    trajectories: object = field(default_factory=Mixture)
+    duration: float = 10.0
+    position_offset: float = 0.5
+    velocity_offset: float = 0.3
+    attitude_offset: float = deg(10)
+    yaw_offset: float = deg(30)
+    disturbance_probability: float = 0.5
+    pulse_probability: float = 0.5
+    gust_amplitude: float = 1.5
+    gust_count: tuple[int, int] = (1, 4)
+    pulse_amplitude: tuple[float, float] = (0.5, 1.5)
+    name: str = "random"
+
+    def __post_init__(self) -> None:
+        if not hasattr(self.trajectories, "sample"):
+            raise TypeError(f"TaskDistribution trajectories must have sample(rng), got {type(self.trajectories).__name__}")
+        check_number("TaskDistribution duration", self.duration, low=0.0, low_open=True)
+        for name in ("position_offset", "velocity_offset", "attitude_offset", "yaw_offset", "gust_amplitude"):
+            check_number(f"TaskDistribution {name}", getattr(self, name), low=0.0)
+        for name in ("disturbance_probability", "pulse_probability"):
+            check_number(f"TaskDistribution {name}", getattr(self, name), low=0.0, high=1.0)
+        _range("TaskDistribution pulse_amplitude", self.pulse_amplitude)
+        lo, hi = self.gust_count
+        if not (0 <= lo <= hi):
+            raise ValueError(f"TaskDistribution gust_count must be (low, high) with 0 <= low <= high, got {self.gust_count!r}")
+
+    def sample(self, rng: np.random.Generator) -> Scenario:
+        traj = self.trajectories.sample(rng)
+        ref0 = np.asarray(traj.reference(np.zeros(1)))[0]
+        x0 = np.zeros(12)
+        x0[[6, 8, 10]] = ref0[:3] + rng.uniform(-self.position_offset, self.position_offset, 3)
+        x0[[7, 9, 11]] = rng.uniform(-self.velocity_offset, self.velocity_offset, 3)
+        x0[[0, 2]] = rng.uniform(-self.attitude_offset, self.attitude_offset, 2)
+        x0[4] = ref0[3] + rng.uniform(-self.yaw_offset, self.yaw_offset)
+        dist: Disturbance = NoDisturbance()
+        if rng.uniform() < self.disturbance_probability:
+            dist = RandomGusts(seed=int(rng.integers(2**31)), count=int(rng.integers(self.gust_count[0], self.gust_count[1] + 1)),
+                               amplitude=self.gust_amplitude, t_min=0.0, t_max=self.duration)
+            if rng.uniform() < self.pulse_probability:
+                dist = dist + GaussianPulse(float(rng.uniform(*self.pulse_amplitude)), float(rng.uniform(0.2, 0.8) * self.duration), 1.0)
+        return Scenario(self.name, traj, x0, dist, self.duration)
