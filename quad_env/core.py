@@ -192,3 +192,37 @@ def env_step_kernel(x, mem, step, refs, p, terms, base_gains, action, prev_actio
             d = a[j] - prev_action[i, j]
             da += d * d
         costs[i, 3] = da
+
+
+@nb.njit(cache=True, parallel=True)
+def sine_sum_refs(coefs, step, n_sub, dt, out):
+    """References of SineSum trajectories (coefficients (N, 4, 11)) at the substeps of the env
+    step ``step`` (N,) and at its end: out (N, n_sub + 1, 8) = values then rates."""
+    for i in nb.prange(coefs.shape[0]):
+        for j in range(n_sub + 1):
+            t = (step[i] * n_sub + j) * dt
+            for a in range(4):
+                c = coefs[i, a]
+                v = c[0] + c[1] * t
+                r = c[1]
+                for k in range(3):
+                    amp = c[2 + 3 * k]
+                    if amp != 0.0:
+                        w = c[3 + 3 * k]
+                        ph = w * t + c[4 + 3 * k]
+                        v += amp * math.sin(ph)
+                        r += amp * w * math.cos(ph)
+                out[i, j, a] = v
+                out[i, j, 4 + a] = r
+
+
+@nb.njit(cache=True)
+def reset_memory(x, ref, gains, cc, mem):
+    """Memory at the start of an episode: PID integrals zero, the previous desired roll and pitch
+    set to the cascade's current ones (so the first desired-angle rates are zero)."""
+    for i in range(mem.shape[0]):
+        mem[i] = 0.0
+    f = error_features(load_state(x), ref)
+    out = cascade_law(LAW_FLC, f, 0.0, 0.0, True, gains, _ONES6, _ZEROS6, mem[2:], cc)
+    mem[0] = out[4]
+    mem[1] = out[5]

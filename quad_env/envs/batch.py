@@ -1,0 +1,211 @@
+"""The state of N envs and their step, shared by QuadFLCEnv (N = 1) and QuadFLCVectorEnv.
+
+One ``EnvBatch.step`` is one call of the compiled core for all N envs (plus one call that
+evaluates the built-in trajectories); everything per env in Python happens only at reset.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from quad_env.core import (
+    CODE_NAMES,
+    CODE_OK,
+    OBS_SIZE,
+    env_step_kernel,
+    observe,
+    reset_memory,
+    sine_sum_refs,
+)
+from quad_env.disturbance import KIND_NONE, TERM_SIZE
+from quad_env.dynamics import LAG_STATE_SIZE
+from quad_env.envs.config import EnvConfig
+from quad_env.params import QuadParams, resolve_params
+from quad_env.scenarios import Scenario, get_scenario
+from quad_env.trajectory import AXIS_COEFFS, SineSum, check_trajectory, reference_table
+
+NONFINITE_ACTION_REASON = "non_finite_action"
+REWARD_TERMS = ("reward_position", "reward_yaw", "reward_effort", "reward_smoothness", "reward_termination")
+#: episode metrics reported at the end of each episode (see QuadFLCEnv's docstring)
+EPISODE_METRICS = ("ise_x", "ise_y", "ise_z", "ise_psi", "ise_position", "iae_position", "rmse_position",
+                   "effort", "max_tilt_deg", "duration")  # fmt: skip
+RESET_OPTIONS = ("scenario", "initial_state", "params")
+
+
+class EnvBatch:
+    def __init__(self, config: EnvConfig, n: int) -> None:
+        self.cfg = config
+        self.n = n
+        d = config.decimation
+        self.x = np.zeros((n, LAG_STATE_SIZE))
+        self.mem = np.zeros((n, 8))
+        self.step_idx = np.zeros(n, dtype=np.int64)
+        self.n_steps = np.ones(n, dtype=np.int64)
+        self.p = np.tile(config.params.to_array(), (n, 1))
+        self.terms = np.zeros((n, 1, TERM_SIZE))
+        self.terms[:, :, 0] = KIND_NONE
+        self.coefs = np.zeros((n, 4, AXIS_COEFFS))
+        self.custom: list[object | None] = [None] * n
+        self.refs = np.zeros((n, d + 1, 8))
+        self.prev_action = np.zeros((n, config.action_size))
+        self.obs = np.zeros((n, OBS_SIZE))
+        self.costs = np.zeros((n, 4))
+        self.codes = np.zeros(n, dtype=np.int64)
+        self.acc = np.zeros((n, 7))  # ise x, y, z, psi; iae position; effort; max tilt (deg)
+        self.scenarios: list[Scenario | None] = [None] * n
+        self.vehicle: list[QuadParams] = [config.params] * n
+        self.cc = config.cascade.constants(config.dt)
+        self.u_hover = config.u_hover
+        self.limits = config.limits
+        self.max_steps: int | None = None  # an outer cap on episode length (env steps)
+        self.obs_low, self.obs_high = observation_bounds()
+
+    # reset -------------------------------------------------------------------------------------
+    def reset_env(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
+        cfg = self.cfg
+        options = dict(options or {})
+        unknown = set(options) - set(RESET_OPTIONS)
+        if unknown:
+            raise ValueError(f"reset options has unknown keys {sorted(unknown)}; valid: {list(RESET_OPTIONS)}")
+        if options.get("scenario") is not None:
+            scenario = get_scenario(options["scenario"])
+        elif isinstance(cfg.task, Scenario):
+            scenario = cfg.task
+        else:
+            scenario = cfg.task.sample(rng)
+        if options.get("params") is not None:
+            vehicle = resolve_params(options["params"], "options['params']")
+        elif cfg.param_randomization is not None:
+            vehicle = cfg.param_randomization.sample(cfg.params, rng)
+        else:
+            vehicle = cfg.params
+        x0 = scenario.initial_state
+        if options.get("initial_state") is not None:
+            x0 = np.asarray(options["initial_state"], dtype=np.float64)
+            if x0.shape != (12,) or not np.all(np.isfinite(x0)):
+                raise ValueError(f"options['initial_state'] must be 12 finite numbers (Eq. 10 order), got {options['initial_state']!r}")
+        disturbance = cfg.disturbance if cfg.disturbance is not None else scenario.disturbance
+        traj = check_trajectory(scenario.trajectory)
+        self.scenarios[i] = scenario
+        self.vehicle[i] = vehicle
+        self.p[i] = vehicle.to_array()
+        self.x[i, :12] = x0
+        self.x[i, 12:] = self.u_hover  # rotors start at the controller's hover thrust
+        if isinstance(traj, SineSum):
+            self.coefs[i] = traj.coefficients
+            self.custom[i] = None
+        else:
+            self.coefs[i] = 0.0
+            self.custom[i] = traj
+        terms = disturbance.terms()
+        if len(terms) > self.terms.shape[1]:
+            grown = np.zeros((self.n, len(terms), TERM_SIZE))
+            grown[:, :, 0] = KIND_NONE
+            grown[:, : self.terms.shape[1]] = self.terms
+            self.terms = grown
+        self.terms[i] = 0.0
+        self.terms[i, :, 0] = KIND_NONE
+        self.terms[i, : len(terms)] = terms
+        self.step_idx[i] = 0
+        self.n_steps[i] = max(1, int(round(scenario.duration / cfg.dt_env)))
+        if self.max_steps is not None:
+            self.n_steps[i] = min(self.n_steps[i], self.max_steps)
+        self.prev_action[i] = 0.0
+        self.acc[i] = 0.0
+        self.codes[i] = CODE_OK
+        self._fill_refs(np.array([i]))
+        ref0 = self.refs[i, 0]
+        reset_memory(self.x[i], ref0, cfg.base_gains, self.cc, self.mem[i])
+        observe(self.x[i], ref0, self.mem[i], self.u_hover, cfg.u_scale, self.obs[i])
+        np.clip(self.obs[i], self.obs_low, self.obs_high, out=self.obs[i])
+
+    # step --------------------------------------------------------------------------------------
+    def _fill_refs(self, idx: np.ndarray | None = None) -> None:
+        cfg = self.cfg
+        d = cfg.decimation
+        if idx is None:
+            sine_sum_refs(self.coefs, self.step_idx, d, cfg.dt, self.refs)
+            custom = [i for i, c in enumerate(self.custom) if c is not None]
+        else:
+            out = np.empty((len(idx), d + 1, 8))
+            sine_sum_refs(self.coefs[idx], self.step_idx[idx], d, cfg.dt, out)
+            self.refs[idx] = out
+            custom = [i for i in idx if self.custom[i] is not None]
+        for i in custom:
+            times = (self.step_idx[i] * d + np.arange(d + 1)) * cfg.dt
+            self.refs[i] = reference_table(self.custom[i], times)
+
+    def step(self, action: np.ndarray, bad_action: np.ndarray | None = None):
+        """Advance all envs.  ``action`` is finite and clipped, shape (N, A); ``bad_action`` marks
+        envs whose action was non-finite (they do not move and terminate)."""
+        cfg = self.cfg
+        self._fill_refs()
+        if bad_action is not None and bad_action.any():
+            held = (self.x[bad_action].copy(), self.mem[bad_action].copy())
+        env_step_kernel(self.x, self.mem, self.step_idx, self.refs, self.p, self.terms, cfg.base_gains, action,
+                        self.prev_action, cfg.mode, self.cc, cfg.dt, cfg.decimation, self.u_hover, cfg.u_scale,
+                        cfg.residual_scale, math.log(cfg.gain_range), self.limits, self.obs, self.costs, self.codes)
+        if bad_action is not None and bad_action.any():
+            self.x[bad_action], self.mem[bad_action] = held
+            for i in np.nonzero(bad_action)[0]:
+                observe(self.x[i], self.refs[i, 0], self.mem[i], self.u_hover, cfg.u_scale, self.obs[i])
+        np.clip(self.obs, self.obs_low, self.obs_high, out=self.obs)
+        w = cfg.reward_weights
+        dte = cfg.dt_env
+        c = self.costs
+        terms = {
+            "reward_position": -dte * w.position * c[:, 0],
+            "reward_yaw": -dte * w.yaw * c[:, 1],
+            "reward_effort": -dte * w.effort * np.minimum(c[:, 2], 1e6),
+            "reward_smoothness": -dte * w.smoothness * c[:, 3],
+        }
+        self.step_idx += 1
+        terminated = self.codes != CODE_OK
+        if bad_action is not None:
+            terminated |= bad_action
+        remaining = np.maximum(self.n_steps - self.step_idx, 0) * dte
+        terms["reward_termination"] = np.where(
+            terminated, -w.termination * w.position * cfg.max_position_error**2 * remaining, 0.0)
+        if bad_action is not None and bad_action.any():
+            for k in ("reward_position", "reward_yaw", "reward_effort", "reward_smoothness"):
+                terms[k][bad_action] = 0.0
+        reward = terms["reward_position"] + terms["reward_yaw"] + terms["reward_effort"] + terms["reward_smoothness"] + terms["reward_termination"]
+        truncated = (self.step_idx >= self.n_steps) & ~terminated
+        # episode metrics
+        o = self.obs
+        self.acc[:, 0] += o[:, 0] ** 2 * dte
+        self.acc[:, 1] += o[:, 1] ** 2 * dte
+        self.acc[:, 2] += o[:, 2] ** 2 * dte
+        self.acc[:, 3] += o[:, 6] ** 2 * dte
+        self.acc[:, 4] += np.sqrt(c[:, 0]) * dte
+        self.acc[:, 5] += np.minimum(c[:, 2], 1e6) * dte
+        tilt = np.degrees(np.arccos(np.clip(np.cos(self.x[:, 0]) * np.cos(self.x[:, 2]), -1.0, 1.0)))
+        np.maximum(self.acc[:, 6], tilt, out=self.acc[:, 6])
+        self.prev_action[:] = action
+        return reward, terminated, truncated, terms
+
+    # reporting ---------------------------------------------------------------------------------
+    def termination_reason(self, i: int, bad_action: bool = False) -> str:
+        if bad_action:
+            return NONFINITE_ACTION_REASON
+        return CODE_NAMES.get(int(self.codes[i]), "")
+
+    def episode_metrics(self, idx: np.ndarray) -> dict[str, np.ndarray]:
+        a = self.acc[idx]
+        duration = self.step_idx[idx] * self.cfg.dt_env
+        ise_pos = a[:, 0] + a[:, 1] + a[:, 2]
+        return {
+            "ise_x": a[:, 0], "ise_y": a[:, 1], "ise_z": a[:, 2], "ise_psi": a[:, 3], "ise_position": ise_pos,
+            "iae_position": a[:, 4], "rmse_position": np.sqrt(ise_pos / np.maximum(duration, 1e-12)),
+            "effort": a[:, 5], "max_tilt_deg": a[:, 6], "duration": duration,
+        }  # fmt: skip
+
+
+def observation_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """Finite bounds of each observation entry (the env's table); observations are clipped to them."""
+    pi = math.pi
+    high = np.array([100.0] * 3 + [100.0] * 3 + [pi, 100.0] + [pi, pi] + [100.0, 100.0] + [1.0, 1.0]
+                    + [pi / 2, pi / 2] + [1000.0] * 4 + [100.0] * 3)
+    return -high, high

@@ -1,0 +1,261 @@
+"""QuadFLC-v0: quadrotor trajectory tracking with the paper's fuzzy cascade in the loop."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from quad_env.core import OBS_SIZE
+from quad_env.disturbance import Disturbance
+from quad_env.envs.batch import REWARD_TERMS, EnvBatch, observation_bounds
+from quad_env.envs.config import RENDER_MODES, EnvConfig, RewardWeights, make_config
+from quad_env.params import QuadParams
+from quad_env.scenarios import ParamRandomization, Scenario, TaskDistribution
+
+#: Observation bounds: every entry is finite; Box bounds are infinite (see the table).
+OBS_LABELS = (
+    "x_d - x", "y_d - y", "z_d - z", "dx_d - dx", "dy_d - dy", "dz_d - dz", "wrap(psi_d - psi)", "dpsi_d - dpsi",
+    "phi", "theta", "dphi", "dtheta", "sin(psi_d)", "cos(psi_d)", "phi_d (previous)", "theta_d (previous)",
+    "U1 applied (normalised)", "U2 applied (normalised)", "U3 applied (normalised)", "U4 applied (normalised)",
+    "dx_d", "dy_d", "dz_d",
+)  # fmt: skip
+
+
+class QuadFLCEnv(gym.Env):
+    """
+    ## Description
+
+    A quadrotor (12 states, aerodynamic friction, drag, gyroscopic effects and rotor lag: Eq. 13
+    of Medjghou, Slimane and Chafaa) tracks a reference trajectory ``(x_d, y_d, z_d, psi_d)``.
+    The paper's controller, a cascade of six zero-order Takagi-Sugeno fuzzy PD controllers with
+    the desired roll and pitch deduced from the nonholonomic constraints (Eq. 7), is part of the
+    env: the agent tunes its output gains, corrects its outputs, or replaces it (``control``).
+
+    ## Action Space
+
+    ``Box(-1, 1, (6,), float32)`` in the ``"gains"`` and ``"residual"`` modes (loops in the order
+    z, roll, pitch, yaw, x, y), ``Box(-1, 1, (4,), float32)`` in ``"direct"``.  Finite actions
+    outside [-1, 1] are clipped; non-finite ones raise ``ValueError`` (or terminate the episode
+    with ``nonfinite_action="terminate"``).
+
+    | mode | action a_i in [-1, 1] means |
+    |------|------------------------------|
+    | ``"gains"`` | output gain GU_i = GU_i(base) * gain_range ** a_i (x0.25 to x4 by default); a = 0 is the paper's FLC |
+    | ``"residual"`` | the FLC (base gains) with a_i * residual_scale * GU_i(base) added to loop i's output |
+    | ``"direct"`` | U = U_hover + a * u_scale, U_hover = (m g, 0, 0, 0), u_scale = (12 N, 4 N, 4 N, 6 N m) |
+
+    The FLC and the plant run at ``dt``; one env step is ``decimation`` of those steps with the
+    action held.
+
+    ## Observation Space
+
+    ``Box(low, high, (23,), float64)``; errors are reference minus vehicle, in the world frame.
+    Observations are clipped to the bounds below (reached only in flights that are failing).
+
+    | index | observation | unit | bound |
+    |-------|-------------|------|-------|
+    | 0-2 | position error x_d - x, y_d - y, z_d - z | m | 100 |
+    | 3-5 | velocity error dx_d - dx, dy_d - dy, dz_d - dz | m/s | 100 |
+    | 6 | yaw error psi_d - psi, wrapped to [-pi, pi) | rad | pi |
+    | 7 | yaw rate error dpsi_d - dpsi | rad/s | 100 |
+    | 8-9 | roll phi, pitch theta | rad | pi |
+    | 10-11 | roll rate dphi, pitch rate dtheta | rad/s | 100 |
+    | 12-13 | sin(psi_d), cos(psi_d) | - | 1 |
+    | 14-15 | desired roll, pitch of Eq. 7 from the cascade's previous update (its memory; in ``"direct"`` mode, of the base-gain cascade) | rad | pi/2 |
+    | 16-19 | applied U1..U4 (after the rotor lag), (U - U_hover) / u_scale | - | 1000 |
+    | 20-22 | reference velocity dx_d, dy_d, dz_d | m/s | 100 |
+
+    Entries 0-15 are exactly the cascade's inputs, so the paper's FLC can act from the
+    observation alone (``baselines.policies.FLCPolicy`` does, in ``"direct"`` mode).
+
+    ## Rewards
+
+    ``r = -dt_env (w_p |e_p|^2 + w_psi e_psi^2 + w_u |u_n|^2 + w_a |a - a_prev|^2)`` with
+    ``u_n = (U_cmd - U_hover) / u_scale`` averaged over the substeps (weights in
+    :class:`RewardWeights`: 1, 0.1, 0.01, 0.01), so an episode's return is minus a weighted ISE.
+    A terminated episode also gets ``-w_term w_p max_position_error^2 T_remaining``.  Each term is
+    in ``info`` as ``reward_position``, ``reward_yaw``, ``reward_effort``, ``reward_smoothness``,
+    ``reward_termination``.
+
+    ## Starting State
+
+    The scenario's initial state (Eq. 10), with the rotors at the hover thrust.  The default
+    task (``scenario="random"``, a :class:`quad_env.TaskDistribution`) draws a trajectory
+    (set-point, helix, ellipse or figure-eight), starts within 0.5 m / 0.3 m/s / 10 deg / 30 deg
+    yaw of it, and adds random gusts and pulses in half the episodes.
+
+    ## Episode End
+
+    * ``terminated``: tilt |phi| or |theta| above ``max_tilt_deg`` (80), position error above
+      ``max_position_error`` (5 m), a non-finite state (the state is rolled back, so the
+      observation stays finite), or a non-finite action under ``nonfinite_action="terminate"``;
+      ``info["termination_reason"]`` says which.
+    * ``truncated``: the scenario's duration (10 s for the random task, 20 or 60 s for the paper
+      scenarios) is reached.  The registered ``max_episode_steps`` (6000) is only a safety net.
+
+    At the end of an episode ``info["episode_metrics"]`` holds ise_x, ise_y, ise_z, ise_psi,
+    ise_position, iae_position, rmse_position, effort, max_tilt_deg and duration.
+
+    ## Arguments
+
+    | name | type | default | meaning |
+    |------|------|---------|---------|
+    | ``scenario`` | str, Scenario or TaskDistribution | ``"random"`` | a paper scenario name (``"paper-step"``, ``"paper-helix"``, ``"paper-ellipse"``, ``"paper-ellipse-disturbed"``), the random task, or your own |
+    | ``control`` | str | ``"gains"`` | ``"gains"``, ``"residual"`` or ``"direct"`` |
+    | ``params`` | str or QuadParams | ``"paper"`` | the vehicle: ``"paper"``, ``"consistent"`` or a QuadParams |
+    | ``param_randomization`` | ParamRandomization or None | None | domain randomisation of mass, inertia and drag at each reset |
+    | ``disturbance`` | Disturbance or None | None | replaces the scenario's disturbance (None keeps it) |
+    | ``dt`` | float | 0.01 | control and integration step (s); stable range dt <= 0.02 |
+    | ``decimation`` | int | 1 | dt steps per env step |
+    | ``motor_tau`` | float or None | None | rotor-lag time constant override (s; 0 = ideal) |
+    | ``gain_range`` | float | 4.0 | ``"gains"`` mode: the factor at a = +-1 |
+    | ``residual_scale`` | float | 0.5 | ``"residual"`` mode: correction at a = +-1, as a fraction of GU |
+    | ``base_gains`` | (6, 3) array, FLCGains or None | None | the FLC's (Ge, Gde, GU) per loop (None: the paper's) |
+    | ``reward_weights`` | RewardWeights or dict | ``RewardWeights()`` | weights of the reward terms |
+    | ``max_tilt_deg`` | float | 80.0 | tilt termination limit (deg) |
+    | ``max_position_error`` | float | 5.0 | position-error termination limit (m) |
+    | ``nonfinite_action`` | str | ``"raise"`` | ``"raise"`` or ``"terminate"`` |
+    | ``membership_reading`` | str | ``"default"`` | FLC membership functions: ``"default"`` or ``"x4"`` |
+    | ``thrust_floor`` | float | 0.5 | floor on U1 in the Eq. 5 inversion, fraction of m g |
+    | ``render_mode`` | str or None | None | ``"rgb_array"`` or ``"human"`` |
+
+    ``reset(seed=..., options=...)`` accepts ``options`` with ``"scenario"`` (a name or
+    Scenario for this episode), ``"initial_state"`` (12 numbers) and ``"params"`` (a preset name
+    or QuadParams for this episode).
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}
+
+    def __init__(
+        self,
+        scenario: str | Scenario | TaskDistribution | None = "random",
+        control: str = "gains",
+        params: str | QuadParams | None = "paper",
+        param_randomization: ParamRandomization | None = None,
+        disturbance: Disturbance | None = None,
+        dt: float = 0.01,
+        decimation: int = 1,
+        motor_tau: float | None = None,
+        gain_range: float = 4.0,
+        residual_scale: float = 0.5,
+        base_gains=None,
+        reward_weights: RewardWeights | dict | None = None,
+        max_tilt_deg: float = 80.0,
+        max_position_error: float = 5.0,
+        nonfinite_action: str = "raise",
+        membership_reading: str = "default",
+        thrust_floor: float = 0.5,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            from quad_env._validation import unknown_name_message
+
+            raise ValueError(unknown_name_message("render_mode", render_mode, RENDER_MODES))
+        self.config: EnvConfig = make_config(
+            scenario, params, param_randomization, disturbance, dt, decimation, control, gain_range, residual_scale,
+            base_gains, reward_weights, motor_tau, max_tilt_deg, max_position_error, nonfinite_action,
+            membership_reading, thrust_floor,
+        )  # fmt: skip
+        self.render_mode = render_mode
+        self.action_space = spaces.Box(-1.0, 1.0, (self.config.action_size,), np.float32)
+        low, high = observation_bounds()
+        self.observation_space = spaces.Box(low, high, (OBS_SIZE,), np.float64)
+        self._batch = EnvBatch(self.config, 1)
+        self._needs_reset = True
+        self._renderer = None
+        self._trace: list[np.ndarray] = []
+
+    # gymnasium API ---------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self._batch.reset_env(0, self.np_random, options)
+        self._needs_reset = False
+        self._trace = [self._batch.x[0, :12].copy()]
+        if self.render_mode == "human":
+            self.render()
+        return self._batch.obs[0].copy(), self._info(reset=True)
+
+    def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("QuadFLCEnv.step() called before reset() or after the episode ended; call reset() first")
+        a, bad = validate_actions(np.asarray(action, dtype=np.float64).reshape(1, -1), self.config, "action")
+        b = self._batch
+        reward, terminated, truncated, terms = b.step(a, bad)
+        done = bool(terminated[0] or truncated[0])
+        info = self._info(terms=terms)
+        if terminated[0]:
+            info["termination_reason"] = b.termination_reason(0, bool(bad is not None and bad[0]))
+        if done:
+            info["episode_metrics"] = {k: float(v[0]) for k, v in b.episode_metrics(np.array([0])).items()}
+            self._needs_reset = True
+        self._trace.append(b.x[0, :12].copy())
+        if self.render_mode == "human":
+            self.render()
+        return b.obs[0].copy(), float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
+
+    def _info(self, reset: bool = False, terms: dict | None = None) -> dict[str, Any]:
+        b = self._batch
+        info: dict[str, Any] = {"t": float(b.step_idx[0] * self.config.dt_env), "scenario": b.scenarios[0].name}
+        if terms is not None:
+            for k in REWARD_TERMS:
+                info[k] = float(terms[k][0])
+        return info
+
+    # rendering -------------------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        from quad_env.envs.render import FlightRenderer
+
+        if self._renderer is None:
+            self._renderer = FlightRenderer(human=self.render_mode == "human")
+        b = self._batch
+        scenario = b.scenarios[0]
+        if scenario is None:
+            raise RuntimeError("render() needs a reset() first")
+        t_now = float(b.step_idx[0] * self.config.dt_env)
+        times = np.linspace(0.0, scenario.duration, 300)
+        ref_path = np.asarray(scenario.trajectory.reference(times))[:, :3]
+        frame = self._renderer.draw(np.array(self._trace), ref_path, b.refs[0, -1, :3], t_now, scenario.name)
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # conveniences ----------------------------------------------------------------------------------
+    @property
+    def state(self) -> np.ndarray:
+        """The 12 states of Eq. 10 (a copy)."""
+        return self._batch.x[0, :12].copy()
+
+    @property
+    def vehicle(self) -> QuadParams:
+        """The parameters of the vehicle flown this episode (after domain randomisation)."""
+        return self._batch.vehicle[0]
+
+
+def validate_actions(actions: np.ndarray, config: EnvConfig, argument: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """Shape check, non-finite policy, clip.  Returns (clipped actions, mask of non-finite rows or None)."""
+    n_act = config.action_size
+    if actions.ndim != 2 or actions.shape[1] != n_act:
+        raise ValueError(f"{argument} must have shape ({n_act},) per env for control={config.control!r}, got {actions.shape}")
+    finite = np.isfinite(actions).all(axis=1)
+    bad = None
+    if not finite.all():
+        if config.nonfinite_action == "raise":
+            rows = np.nonzero(~finite)[0].tolist()
+            raise ValueError(f"{argument} must be finite, got non-finite values in env(s) {rows}: {actions[~finite].tolist()} "
+                             "(pass nonfinite_action='terminate' to end those episodes instead)")
+        bad = ~finite
+        actions = np.where(finite[:, None], actions, 0.0)
+    return np.clip(actions, -1.0, 1.0), bad

@@ -1,0 +1,131 @@
+"""The native vector env: N QuadFLC-v0 envs stepped in one call of the compiled core."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from quad_env._validation import check_number
+from quad_env.envs.batch import REWARD_TERMS, EnvBatch
+from quad_env.envs.env import QuadFLCEnv, validate_actions
+
+
+class QuadFLCVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`QuadFLCEnv` (same kwargs, see its docstring), batched.
+
+    * Autoreset is gymnasium's ``NEXT_STEP`` mode: the step after an episode ends resets that env
+      (its action is ignored) and returns the first observation with reward 0 and
+      ``terminated = truncated = False``.
+    * Seeding: ``reset(seed=s)`` seeds env i with ``s + i`` (or pass a list of seeds), so env i
+      reproduces ``QuadFLCEnv`` seeded ``s + i`` step for step.
+    * ``info`` holds arrays over envs (``reward_*``, ``t``), and, for envs whose episode ended
+      this step, ``termination_reason`` and the ``episode_metrics`` keys, each with its ``_key``
+      mask as gymnasium's vector envs do.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, max_episode_steps: int | None = None,
+                 **kwargs: Any) -> None:
+        self.num_envs = int(check_number("num_envs", num_envs, low=1, integer=True))
+        if render_mode is not None:
+            raise ValueError("QuadFLCVectorEnv does not render; make a single QuadFLCEnv with render_mode to watch a flight")
+        # the single env validates every kwarg and defines the spaces
+        self._template = QuadFLCEnv(**kwargs)
+        self.config = self._template.config
+        self.single_action_space = self._template.action_space
+        self.single_observation_space = self._template.observation_space
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.render_mode = None
+        self._batch = EnvBatch(self.config, self.num_envs)
+        if max_episode_steps is not None:
+            # gym.make_vec passes the registered limit: episodes are truncated there at the latest
+            self._batch.max_steps = int(check_number("max_episode_steps", max_episode_steps, low=1, integer=True))
+        self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._has_reset = False
+
+    # gymnasium API ---------------------------------------------------------------------------------
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed must be an int, None or a list of {self.num_envs} seeds, got {len(seeds)} seeds")
+        for i, s in enumerate(seeds):
+            if s is not None or not self._has_reset:
+                self._rngs[i], _ = seeding.np_random(s)
+            self._batch.reset_env(i, self._rngs[i], options)
+        self._autoreset[:] = False
+        self._has_reset = True
+        return self._batch.obs.copy(), self._base_info()
+
+    def step(self, actions):
+        if not self._has_reset:
+            raise RuntimeError("QuadFLCVectorEnv.step() called before reset()")
+        b = self._batch
+        a, bad = validate_actions(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1), self.config, "actions")
+        resetting = self._autoreset.copy()
+        if resetting.any():
+            a[resetting] = 0.0
+            if bad is not None:
+                bad &= ~resetting
+        reward, terminated, truncated, terms = b.step(a, bad)
+        info = self._base_info(terms)
+        done = terminated | truncated
+        if resetting.any():
+            # next-step autoreset: these envs ended last step; restart them instead
+            for i in np.nonzero(resetting)[0]:
+                b.reset_env(i, self._rngs[i])
+            reward[resetting] = 0.0
+            terminated[resetting] = False
+            truncated[resetting] = False
+            done[resetting] = False
+            for k in REWARD_TERMS:
+                info[k][resetting] = 0.0
+            info["t"][resetting] = 0.0
+        ended = np.nonzero(done)[0]
+        if len(ended):
+            reasons = np.full(self.num_envs, "", dtype=object)
+            for i in np.nonzero(terminated)[0]:
+                reasons[i] = b.termination_reason(i, bool(bad is not None and bad[i]))
+            info["termination_reason"] = reasons
+            info["_termination_reason"] = terminated.copy()
+            metrics = b.episode_metrics(ended)
+            for k, v in metrics.items():
+                full = np.zeros(self.num_envs)
+                full[ended] = v
+                info[k] = full
+                info[f"_{k}"] = done.copy()
+        self._autoreset = done
+        return b.obs.copy(), reward, terminated, truncated, info
+
+    def _base_info(self, terms: dict | None = None) -> dict[str, Any]:
+        info: dict[str, Any] = {"t": self._batch.step_idx * self.config.dt_env}
+        info["_t"] = np.ones(self.num_envs, dtype=bool)
+        if terms is not None:
+            for k in REWARD_TERMS:
+                info[k] = terms[k].copy()
+                info[f"_{k}"] = np.ones(self.num_envs, dtype=bool)
+        return info
+
+    # used by the SB3 adapter ---------------------------------------------------------------------
+    def _step_no_autoreset(self, actions: np.ndarray):
+        """Step every env; the caller resets the envs that ended (SB3's same-step convention)."""
+        a, bad = validate_actions(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1), self.config, "actions")
+        reward, terminated, truncated, terms = self._batch.step(a, bad)
+        return reward, terminated, truncated, terms, bad
+
+    def _reset_one(self, i: int) -> None:
+        self._batch.reset_env(i, self._rngs[i])
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._template.close()

@@ -1,0 +1,306 @@
+"""Paper-style figures of a :class:`quad_env.simulate.FlightLog` (the layout of the paper's Figs 5-15).
+
+``plot_flight(log)`` draws one flight on one page: positions and yaw against their references,
+roll and pitch against the desired angles of Eq. 7, the tracking errors, the control inputs
+U1..U4 (commanded and after the rotor lag of Eq. 8) and the 3D path.  ``plot_comparison(logs)``
+puts several controllers flown on the same scenario side by side.
+
+Both return a :class:`matplotlib.figure.Figure` built without pyplot (no global figure state; a
+figure is freed when it is no longer referenced) and save a PNG when given ``path``.  Angles are
+drawn in degrees; the disturbance window and a divergence are marked on every time axis.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
+from quad_env.simulate import FlightLog
+
+FIGSIZE = (16.0, 11.0)  # inches
+DPI = 110
+ACTUAL = "#1f4e9c"  # the flown vehicle
+REFERENCE = "#d62728"  # references and desired values
+APPLIED = "#ff7f0e"  # U after the rotor lag
+DISTURBANCE = "#9467bd"
+DIVERGED = "#000000"
+ERROR_COLOURS = {"x": "#1f77b4", "y": "#2ca02c", "z": "#d62728"}
+U_UNITS = ("N", "N", "N", "N m")  # U1 thrust, U2 and U3 force differences (b1 = l/Ix), U4 yaw torque
+
+
+def _new_figure(figsize=FIGSIZE, dpi=DPI) -> Figure:
+    fig = Figure(figsize=figsize, dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path) -> None:
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=fig.dpi)
+
+
+def _mark_time_axis(ax, log: FlightLog) -> None:
+    """Shade the disturbance window and mark the divergence time on a time axis."""
+    if log.disturbance_window is not None:
+        lo, hi = log.disturbance_window
+        ax.axvspan(max(lo, log.t[0]), min(hi, log.t[-1]), color=DISTURBANCE, alpha=0.13, lw=0, zorder=0)
+    if log.diverged_at is not None:
+        ax.axvline(log.diverged_at, color=DIVERGED, ls="--", lw=1.2, zorder=5)
+    ax.set_xlim(log.t[0], log.t[-1])
+    ax.grid(True, lw=0.4, alpha=0.5)
+    ax.tick_params(labelsize=8)
+
+
+def _finite_limits(ax, *arrays, pad: float = 0.08, top_pad: float | None = None, min_span: float = 1e-3) -> None:
+    """y-limits from the finite values only (a NaN tail after a divergence must not break them);
+    ``top_pad`` (a fraction of the span) leaves room for a legend."""
+    vals = np.concatenate([np.asarray(a, dtype=float).ravel() for a in arrays])
+    vals = vals[np.isfinite(vals)]
+    if not len(vals):
+        return
+    lo, hi = float(vals.min()), float(vals.max())
+    span = max(hi - lo, min_span)
+    mid = 0.5 * (lo + hi)
+    lo, hi = min(lo, mid - span / 2), max(hi, mid + span / 2)
+    ax.set_ylim(lo - pad * span, hi + (pad if top_pad is None else top_pad) * span)
+
+
+def _metric(log: FlightLog, key: str) -> float:
+    v = log.metrics.get(key)
+    return math.nan if v is None else float(v)
+
+
+def _metrics_text(log: FlightLog) -> str:
+    m = log.metrics
+    lines = [
+        "RMSE",
+        f"  x    {_metric(log, 'rmse_x'):8.3f} m",
+        f"  y    {_metric(log, 'rmse_y'):8.3f} m",
+        f"  z    {_metric(log, 'rmse_z'):8.3f} m",
+        f"  pos  {_metric(log, 'rmse_position'):8.3f} m",
+        f"  psi  {math.degrees(_metric(log, 'rmse_psi')):8.2f} deg",
+        f"max |e_pos|  {_metric(log, 'max_position_error'):6.3f} m",
+        f"max tilt     {_metric(log, 'max_tilt_deg'):6.2f} deg",
+    ]
+    settling = [m[f"settling_time_{a}"] for a in ("x", "y", "z", "psi") if f"settling_time_{a}" in m]
+    if settling:
+        worst = max(settling, key=lambda v: math.inf if v is None or not math.isfinite(v) else v)
+        text = "never" if worst is None or not math.isfinite(worst) else f"{worst:.2f} s"
+        lines.append(f"settling     {text} (2 % band, slowest axis)")
+    if log.disturbance_window is not None:
+        lo, hi = log.disturbance_window
+        lines.append(f"disturbance  {lo:.0f}-{hi:.0f} s")
+    lines.append("diverged     " + ("no" if log.diverged_at is None else f"at t = {log.diverged_at:.2f} s"))
+    return "\n".join(lines)
+
+
+def _best_view(points: np.ndarray, default=(30.0, -60.0)) -> tuple[float, float]:
+    """(elev, azim) in degrees from which the path looks largest (so a planar ellipse is not
+    seen edge-on): the view maximising the area of the projected spread of ``points`` (n, 3),
+    in the axes' normalised box coordinates; matplotlib's default unless another is 20 % better."""
+    pts = points[np.isfinite(points).all(axis=1)]
+    if len(pts) < 3:
+        return default
+    span = np.ptp(pts, axis=0)
+    norm = (pts - pts.mean(axis=0)) / np.where(span > 1e-9, span, 1.0) * np.array([4.0, 4.0, 3.0])  # mplot3d box (4, 4, 3)
+    cov = np.cov(norm.T)
+
+    def area(elev: float, azim: float) -> float:
+        e, a = np.radians(elev), np.radians(azim)
+        u = np.array([-np.sin(a), np.cos(a), 0.0])
+        v = np.array([-np.sin(e) * np.cos(a), -np.sin(e) * np.sin(a), np.cos(e)])
+        basis = np.stack([u, v])
+        return float(np.linalg.det(basis @ cov @ basis.T))
+
+    best = max(((e, a) for e in (15.0, 25.0, 35.0, 45.0) for a in np.arange(-180.0, 180.0, 15.0)), key=lambda ea: area(*ea))
+    return best if area(*best) > 1.2 * area(*default) else default
+
+
+def _legend_handles(log: FlightLog, base: list) -> list:
+    handles = list(base)
+    if log.disturbance_window is not None:
+        handles.append(Patch(color=DISTURBANCE, alpha=0.25, label="disturbance window"))
+    if log.diverged_at is not None:
+        handles.append(Line2D([], [], color=DIVERGED, ls="--", lw=1.2, label=f"diverged (t = {log.diverged_at:.2f} s)"))
+    return handles
+
+
+def plot_flight(log: FlightLog, path=None, title: str | None = None) -> Figure:
+    """One flight on one page (the paper's Figs 5-15).
+
+    Rows: (1) x, y, z (m) and psi (deg) against the reference; (2) phi and theta against the
+    desired angles phi_d, theta_d of Eq. 7, then the tracking errors x, y, z (m) and psi (deg);
+    (3) the control inputs U1..U4, commanded (steps) and applied after the rotor lag.  Right:
+    the 3D path against the reference path and a box of metrics.  Saves a PNG at ``path`` if given.
+    """
+    fig = _new_figure()
+    gs = fig.add_gridspec(3, 5, width_ratios=[1, 1, 1, 1, 1.7], left=0.045, right=0.985, bottom=0.065, top=0.885,
+                          wspace=0.32, hspace=0.42)
+    t = log.t
+    tu = t[:-1]
+    st = log.state
+    ref = log.reference
+
+    # (1) positions and yaw against the reference
+    pos_axes = []
+    for j, (name, col, unit) in enumerate((("x", 6, "m"), ("y", 8, "m"), ("z", 10, "m"), ("psi", 4, "deg"))):
+        ax = fig.add_subplot(gs[0, j])
+        y, r = st[:, col], ref[:, ["x", "y", "z", "psi"].index(name)]
+        if unit == "deg":
+            y, r = np.degrees(y), np.degrees(r)
+        ax.plot(t, r, color=REFERENCE, ls="--", lw=1.3)
+        ax.plot(t, y, color=ACTUAL, lw=1.3)
+        _finite_limits(ax, y, r)
+        ax.set_title(f"{'ψ' if name == 'psi' else name} ({unit})", fontsize=10)
+        _mark_time_axis(ax, log)
+        pos_axes.append(ax)
+
+    # (2) roll and pitch against the desired angles of Eq. 7
+    for j, (name, col) in enumerate((("φ", 0), ("θ", 2))):
+        ax = fig.add_subplot(gs[1, j])
+        y = np.degrees(st[:, col])
+        d = np.degrees(log.desired_angles[:, j])
+        ax.plot(tu, d, color=REFERENCE, ls="--", lw=1.1)
+        ax.plot(t, y, color=ACTUAL, lw=1.2)
+        _finite_limits(ax, y, d)
+        ax.set_title(f"{name} (deg) vs desired {name}$_d$", fontsize=10)
+        _mark_time_axis(ax, log)
+
+    # (3) tracking errors e = X_d - X
+    e = log.errors
+    ax = fig.add_subplot(gs[1, 2])
+    for i, name in enumerate("xyz"):
+        ax.plot(t, e[:, i], color=ERROR_COLOURS[name], lw=1.1, label=f"e$_{name}$")
+    ax.axhline(0, color="0.3", lw=0.6)
+    _finite_limits(ax, e[:, :3], top_pad=0.3)
+    ax.set_title("position errors (m)", fontsize=10)
+    ax.legend(fontsize=8, loc="upper right", ncol=3, framealpha=0.8, handlelength=1.2, columnspacing=0.8)
+    _mark_time_axis(ax, log)
+    ax = fig.add_subplot(gs[1, 3])
+    epsi = np.degrees(e[:, 3])
+    ax.plot(t, epsi, color=ACTUAL, lw=1.1)
+    ax.axhline(0, color="0.3", lw=0.6)
+    _finite_limits(ax, epsi)
+    ax.set_title("yaw error e$_ψ$ (deg)", fontsize=10)
+    _mark_time_axis(ax, log)
+
+    # (4) control inputs: the command is held over each step (steps-post), the applied U is continuous
+    for j in range(4):
+        ax = fig.add_subplot(gs[2, j])
+        ax.plot(tu, log.U[:, j], color=ACTUAL, lw=0.9, drawstyle="steps-post")
+        ax.plot(t, log.U_applied[:, j], color=APPLIED, lw=1.2)
+        _finite_limits(ax, log.U[:, j], log.U_applied[:, j])
+        ax.set_title(f"U{j + 1} ({U_UNITS[j]})", fontsize=10)
+        ax.set_xlabel("t (s)", fontsize=9)
+        _mark_time_axis(ax, log)
+
+    # (5) the 3D path (drawn in call order, so the markers stay on top of the lines)
+    ax3 = fig.add_subplot(gs[0:2, 4], projection="3d", computed_zorder=False)
+    ok = np.isfinite(st[:, [6, 8, 10]]).all(axis=1)
+    setpoint = np.ptp(ref[:, :3], axis=0).max() <= 1e-9
+    if not setpoint:
+        ax3.plot(ref[:, 0], ref[:, 1], ref[:, 2], color=REFERENCE, ls="--", lw=1.3, label="reference")
+    ax3.plot(st[:, 6], st[:, 8], st[:, 10], color=ACTUAL, lw=1.4, label="flown")
+    if log.disturbance_window is not None:
+        lo, hi = log.disturbance_window
+        win = (t >= lo) & (t <= hi) & ok
+        if win.any():
+            ax3.plot(st[win, 6], st[win, 8], st[win, 10], color=DISTURBANCE, lw=2.6, label="flown during disturbance")
+    if ok.any():
+        first, last = st[ok][0], st[ok][-1]
+        ax3.scatter([first[6]], [first[8]], [first[10]], color="green", s=30, depthshade=False, label="start")
+        ax3.scatter([last[6]], [last[8]], [last[10]], facecolors="none", edgecolors=ACTUAL, marker="s", s=60, lw=1.3,
+                    depthshade=False, label="diverged here" if log.diverged else "end")
+    if setpoint:  # the reference path is one point
+        ax3.scatter([ref[0, 0]], [ref[0, 1]], [ref[0, 2]], color=REFERENCE, marker="x", s=50, lw=2, depthshade=False,
+                    label="set-point")
+    ax3.set_xlabel("x (m)", fontsize=9, labelpad=1)
+    ax3.set_ylabel("y (m)", fontsize=9, labelpad=1)
+    ax3.set_zlabel("z (m)", fontsize=9, labelpad=1)
+    ax3.tick_params(labelsize=8, pad=0)
+    ax3.view_init(*_best_view(np.vstack([st[ok][:, [6, 8, 10]], ref[:, :3]])))
+    ax3.set_box_aspect(None, zoom=1.05)
+    ax3.set_title("3D path", fontsize=10, pad=0)
+
+    # below the 3D path: its legend, then the metrics box
+    axm = fig.add_subplot(gs[2, 4])
+    axm.axis("off")
+    handles, labels = ax3.get_legend_handles_labels()
+    axm.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 1.12), ncol=3, fontsize=8, title="3D path",
+               title_fontsize=8, framealpha=0.8)
+    axm.text(0.5, 0.0, _metrics_text(log), transform=axm.transAxes, va="bottom", ha="center", multialignment="left", family="monospace", fontsize=9,
+             bbox={"boxstyle": "round,pad=0.5", "facecolor": "#f6f6f6", "edgecolor": "0.6"})
+
+    base = [Line2D([], [], color=ACTUAL, lw=1.3, label="flown / U commanded"),
+            Line2D([], [], color=REFERENCE, ls="--", lw=1.3, label="reference / desired"),
+            Line2D([], [], color=APPLIED, lw=1.3, label="U applied (after rotor lag)")]
+    fig.legend(handles=_legend_handles(log, base), loc="upper center", bbox_to_anchor=(0.5, 0.945), ncol=6, fontsize=9,
+               frameon=False)
+    fig.suptitle(title or f"{log.scenario}: {log.controller}", fontsize=14, y=0.985)
+    _save(fig, path)
+    return fig
+
+
+def _error_norm(log: FlightLog) -> np.ndarray:
+    return np.linalg.norm(log.errors[:, :3], axis=1)
+
+
+def plot_comparison(logs: Mapping[str, FlightLog], path=None, title: str | None = None) -> Figure:
+    """Several controllers on the same scenario: position error norm vs time (linear and log
+    scale) and the 3D paths, one colour per controller.  ``logs`` maps a label to its log."""
+    if not logs:
+        raise ValueError("plot_comparison needs at least one FlightLog, got none")
+    scenarios = {lg.scenario for lg in logs.values()}
+    fig = _new_figure(figsize=(16.0, 8.0))
+    gs = fig.add_gridspec(2, 2, width_ratios=[1.25, 1], left=0.06, right=0.98, bottom=0.08, top=0.88, hspace=0.3, wspace=0.12)
+    ax_lin = fig.add_subplot(gs[0, 0])
+    ax_log = fig.add_subplot(gs[1, 0], sharex=ax_lin)
+    ax3 = fig.add_subplot(gs[:, 1], projection="3d")
+    palette = [f"C{i}" for i in range(10)]
+    first = next(iter(logs.values()))
+    ax3.plot(first.reference[:, 0], first.reference[:, 1], first.reference[:, 2], color="0.35", ls="--", lw=1.3, label="reference")
+    handles = []
+    for i, (label, lg) in enumerate(logs.items()):
+        c = palette[i % len(palette)]
+        en = _error_norm(lg)
+        rmse = _metric(lg, "rmse_position")
+        text = f"{label} (RMSE {rmse:.3f} m" + (f", diverged at {lg.diverged_at:.2f} s)" if lg.diverged else ")")
+        ax_lin.plot(lg.t, en, color=c, lw=1.3)
+        ax_log.semilogy(lg.t, np.maximum(en, 1e-6), color=c, lw=1.3)
+        ax3.plot(lg.state[:, 6], lg.state[:, 8], lg.state[:, 10], color=c, lw=1.3)
+        handles.append(Line2D([], [], color=c, lw=2, label=text))
+        for ax in (ax_lin, ax_log):
+            if lg.diverged_at is not None:
+                ax.axvline(lg.diverged_at, color=c, ls="--", lw=1.0)
+    for ax in (ax_lin, ax_log):
+        _mark_time_axis(ax, first)
+    _finite_limits(ax_lin, *[_error_norm(lg) for lg in logs.values()])
+    ax_lin.set_ylim(bottom=0)
+    ax_lin.set_ylabel("|e_pos| (m)", fontsize=10)
+    ax_log.set_ylabel("|e_pos| (m, log)", fontsize=10)
+    ax_log.set_xlabel("t (s)", fontsize=10)
+    ax_lin.set_title("position error norm", fontsize=11)
+    ax3.set_xlabel("x (m)", fontsize=9)
+    ax3.set_ylabel("y (m)", fontsize=9)
+    ax3.set_zlabel("z (m)", fontsize=9)
+    ax3.tick_params(labelsize=8)
+    ax3.set_title("3D paths", fontsize=11)
+    handles.append(Line2D([], [], color="0.35", ls="--", lw=1.3, label="reference"))
+    if first.disturbance_window is not None:
+        handles.append(Patch(color=DISTURBANCE, alpha=0.25, label="disturbance window"))
+    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.95), ncol=min(len(handles), 4), fontsize=9, frameon=False)
+    fig.suptitle(title or f"{' / '.join(sorted(scenarios))}: {', '.join(logs)}", fontsize=14, y=0.99)
+    _save(fig, path)
+    return fig
+
+
+__all__ = ["plot_comparison", "plot_flight"]
