@@ -27,6 +27,8 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from quad_env.dynamics import FASTMATH
+
 LOOPS = ("z", "roll", "pitch", "yaw", "x", "y")
 LAW_FLC = 0
 LAW_PID = 1
@@ -48,7 +50,7 @@ N_CC = 7
 #: memory per vehicle: previous desired roll and pitch, then six PID integrals
 MEM_SIZE = 8
 
-_jit = nb.njit(cache=True, error_model="numpy")
+_jit = nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 
 
 @_jit
@@ -77,19 +79,21 @@ def sugeno_pd_scalar(e, de, scale):
     return num / den
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=FASTMATH)
 def sugeno_pd_array(e, de, scale, out):
     for i in range(e.size):
         out[i] = sugeno_pd_scalar(e[i], de[i], scale)
 
 
 @_jit
-def _law(law, row, e, de, gains, gu_scale, residual, integ, cc):
+def _law(law, row, e, de, gains, g, gu_scale, residual, mem, i, cc):
+    """Loop ``row``'s law with gain set ``gains[g]``; PID integrals live in ``mem[i, 2 + row]``."""
     if law == LAW_FLC:
-        return gains[row, 2] * gu_scale * sugeno_pd_scalar(gains[row, 0] * e, gains[row, 1] * de, cc[CC_MF_SCALE]) + residual
+        return gains[g, row, 2] * gu_scale * sugeno_pd_scalar(gains[g, row, 0] * e, gains[g, row, 1] * de, cc[CC_MF_SCALE]) + residual
     lim = cc[CC_INTEGRAL]
-    integ[row] = min(max(integ[row] + e * cc[CC_DT], -lim), lim)
-    return gu_scale * (gains[row, 0] * e + gains[row, 1] * integ[row] + gains[row, 2] * de) + residual
+    integ = min(max(mem[i, 2 + row] + e * cc[CC_DT], -lim), lim)
+    mem[i, 2 + row] = integ
+    return gu_scale * (gains[g, row, 0] * e + gains[g, row, 1] * integ + gains[g, row, 2] * de) + residual
 
 
 @_jit
@@ -101,18 +105,19 @@ def wrap_angle(a):
 
 
 @_jit
-def cascade_law(law, f, prev_phi_d, prev_theta_d, first, gains, gu, res, integ, cc):
+def cascade_law(law, f, prev_phi_d, prev_theta_d, first, gains, g, gu, res, mem, i, cc):
     """One update of the cascade from the error features ``f`` (see ``error_features``).
 
-    ``gu``/``res`` are 6-tuples: a multiplier on each loop's output gain and an additive
-    correction to each loop's output (both in LOOPS order).  ``first`` zeroes the desired-angle
-    rates (no previous desired angle yet).  Returns (U1, U2, U3, U4, phi_d, theta_d).
+    ``gains[g]`` is the (6, 3) gain set; ``gu``/``res`` are 6-tuples: a multiplier on each loop's
+    output gain and an additive correction to each loop's output (both in LOOPS order).
+    ``first`` zeroes the desired-angle rates (no previous desired angle yet).  PID integrals are
+    read from and written to ``mem[i, 2:8]``.  Returns (U1, U2, U3, U4, phi_d, theta_d).
     """
     ex, ey, ez, evx, evy, evz, epsi, edpsi, phi, theta, dphi, dtheta, spd, cpd = f
     m = cc[CC_MASS]
-    v_z = _law(law, 0, ez, evz, gains, gu[0], res[0], integ, cc)
-    v_x = _law(law, 4, ex, evx, gains, gu[4], res[4], integ, cc)
-    v_y = _law(law, 5, ey, evy, gains, gu[5], res[5], integ, cc)
+    v_z = _law(law, 0, ez, evz, gains, g, gu[0], res[0], mem, i, cc)
+    v_x = _law(law, 4, ex, evx, gains, g, gu[4], res[4], mem, i, cc)
+    v_y = _law(law, 5, ey, evy, gains, g, gu[5], res[5], mem, i, cc)
     # altitude with gravity compensation; the tilt factor is floored at 0.1 (84 deg) so that it
     # stays finite when the vehicle is on its side
     tilt = max(math.cos(phi) * math.cos(theta), 0.1)
@@ -135,35 +140,42 @@ def cascade_law(law, f, prev_phi_d, prev_theta_d, first, gains, gu, res, integ, 
     else:  # backward difference (PAPER_NOTES section 2: the desired-angle rates)
         dphi_d = (phi_d - prev_phi_d) / cc[CC_DT]
         dtheta_d = (theta_d - prev_theta_d) / cc[CC_DT]
-    u2 = _law(law, 1, phi_d - phi, dphi_d - dphi, gains, gu[1], res[1], integ, cc)
-    u3 = _law(law, 2, theta_d - theta, dtheta_d - dtheta, gains, gu[2], res[2], integ, cc)
-    u4 = _law(law, 3, epsi, edpsi, gains, gu[3], res[3], integ, cc)
+    u2 = _law(law, 1, phi_d - phi, dphi_d - dphi, gains, g, gu[1], res[1], mem, i, cc)
+    u3 = _law(law, 2, theta_d - theta, dtheta_d - dtheta, gains, g, gu[2], res[2], mem, i, cc)
+    u4 = _law(law, 3, epsi, edpsi, gains, g, gu[3], res[3], mem, i, cc)
     return u1, u2, u3, u4, phi_d, theta_d
 
 
 @_jit
-def error_features(x, ref):
-    """The cascade's inputs from a 12-state tuple and a reference row
+def error_features(x, refs, i, j):
+    """The cascade's inputs from a 12-state tuple and the reference ``refs[i, j]`` =
     ``[x_d, y_d, z_d, psi_d, dx_d, dy_d, dz_d, dpsi_d]`` (errors are X_d - X)."""
+    psi_d = refs[i, j, 3]
     return (
-        ref[0] - x[6], ref[1] - x[8], ref[2] - x[10],
-        ref[4] - x[7], ref[5] - x[9], ref[6] - x[11],
-        wrap_angle(ref[3] - x[4]), ref[7] - x[5],
+        refs[i, j, 0] - x[6], refs[i, j, 1] - x[8], refs[i, j, 2] - x[10],
+        refs[i, j, 4] - x[7], refs[i, j, 5] - x[9], refs[i, j, 6] - x[11],
+        wrap_angle(psi_d - x[4]), refs[i, j, 7] - x[5],
         x[0], x[2], x[1], x[3],
-        math.sin(ref[3]), math.cos(ref[3]),
+        math.sin(psi_d), math.cos(psi_d),
     )  # fmt: skip
 
 
-@nb.njit(cache=True)
-def cascade_batch(law, feats, prev, first, gains, cc, integ, u_out, ang_out):
-    """The cascade on N feature rows (shape (N, 14)) with one gain set: U in u_out (N, 4),
-    desired (phi_d, theta_d) in ang_out (N, 2).  ``prev`` (N, 2), ``integ`` (N, 6) updated."""
-    ones = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
-    zeros = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+_ONES6 = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+_ZEROS6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def cascade_batch(law, feats, mem, first, gains, cc, u_out, ang_out):
+    """The cascade on N feature rows (shape (N, 16): the 14 features, then the previous desired
+    roll and pitch, i.e. the env's observation entries 0-15) with the gain set ``gains`` (6, 3).
+    U goes to u_out (N, 4), the new desired (phi_d, theta_d) to ang_out (N, 2); PID integrals
+    are updated in ``mem[:, 2:8]``."""
+    g3 = gains.reshape((1, 6, 3))
     for i in range(feats.shape[0]):
-        r = feats[i]
-        f = (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12], r[13])
-        u1, u2, u3, u4, pd, td = cascade_law(law, f, prev[i, 0], prev[i, 1], first[i], gains, ones, zeros, integ[i], cc)
+        f = (feats[i, 0], feats[i, 1], feats[i, 2], feats[i, 3], feats[i, 4], feats[i, 5], feats[i, 6],
+             feats[i, 7], feats[i, 8], feats[i, 9], feats[i, 10], feats[i, 11], feats[i, 12], feats[i, 13])
+        u1, u2, u3, u4, pd, td = cascade_law(law, f, feats[i, 14], feats[i, 15], first[i], g3, 0, _ONES6, _ZEROS6,
+                                             mem, i, cc)
         u_out[i, 0] = u1
         u_out[i, 1] = u2
         u_out[i, 2] = u3

@@ -16,14 +16,8 @@ import math
 import numba as nb
 import numpy as np
 
-from quad_env.cascade import (
-    LAW_FLC,
-    LAW_NONE,
-    PAPER_FLC_GAINS,
-    cascade_law,
-    error_features,
-)
-from quad_env.dynamics import load_state, rk4_lag_step, store_state
+from quad_env.cascade import _ONES6, _ZEROS6, LAW_FLC, LAW_NONE, PAPER_FLC_GAINS, cascade_law, error_features
+from quad_env.dynamics import FASTMATH, load_applied, load_params, load_state, rk4_lag_step, store_state
 from quad_env.params import QuadParams
 
 MODE_GAINS = 0
@@ -43,186 +37,228 @@ def default_u_scale() -> np.ndarray:
     return 2.0 * np.array([QuadParams.paper().mass * gu[0], gu[1], gu[2], gu[3]])
 
 
-_ONES6 = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
-_ZEROS6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+@nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+def advance(x, mem, i, n0, first, refs, r0, p, terms, law, gains, g, gu, res, ud, cc, dt, n_sub, u_hover, u_scale):
+    """Advance vehicle i by ``n_sub`` RK4 steps of ``dt`` from substep ``n0`` (time n0 dt), the
+    cascade (with gain set ``gains[g]``) or the held command ``ud`` acting before each;
+    ``refs[i, r0 + j]`` is the reference at substep j, ``p`` the vehicle's parameter tuple.  Returns the last commanded U and the sum
+    over substeps of the normalised effort ``|(U - U_hover) / u_scale|^2``.
 
-
-@nb.njit(cache=True, error_model="numpy")
-def advance(x, mem, n0, first, refs, p, terms, law, gains, gu, res, ud, cc, dt, n_sub, u_hover, u_scale):
-    """Advance one vehicle by ``n_sub`` RK4 steps of ``dt``, the cascade (or the held ``ud``)
-    acting before each.  ``refs[j]`` is the reference at substep j.  Returns the last commanded U
-    and the sum over substeps of the normalised effort ``|(U - U_hover) / u_scale|^2``."""
+    Everything is indexed, not sliced: array views inside a parallel loop cost atomic
+    reference counts shared between threads."""
     uc = ud
     effort = 0.0
     for j in range(n_sub):
-        xs = load_state(x)
-        ua = (x[12], x[13], x[14], x[15])
+        xs = load_state(x, i)
+        ua = load_applied(x, i)
         if law != LAW_NONE:
-            f = error_features(xs, refs[j])
-            u1, u2, u3, u4, pd, td = cascade_law(law, f, mem[0], mem[1], first and j == 0, gains, gu, res, mem[2:], cc)
-            mem[0] = pd
-            mem[1] = td
+            f = error_features(xs, refs, i, r0 + j)
+            u1, u2, u3, u4, pd, td = cascade_law(law, f, mem[i, 0], mem[i, 1], first and j == 0, gains, g, gu, res, mem, i, cc)
+            mem[i, 0] = pd
+            mem[i, 1] = td
             uc = (u1, u2, u3, u4)
-        for i in range(4):
-            e = (uc[i] - u_hover[i]) / u_scale[i]
+        for k in range(4):
+            e = (uc[k] - u_hover[k]) / u_scale[k]
             effort += e * e
-        xn, un = rk4_lag_step(xs, ua, uc, (n0 + j) * dt, dt, p, terms)
-        store_state(x, xn, un)
+        xn, un = rk4_lag_step(xs, ua, uc, (n0 + j) * dt, dt, p, terms, i)
+        store_state(x, i, xn, un)
     return uc, effort
 
 
-@nb.njit(cache=True)
-def _finite(x):
-    for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
-            return False
-    return True
-
-
-@nb.njit(cache=True)
-def limit_code(x, ref, limits):
-    """Termination code of a state row against ``limits = (max_tilt_rad, max_position_error_m)``."""
-    if not _finite(x):
-        return CODE_NONFINITE
-    if abs(x[0]) > limits[0] or abs(x[2]) > limits[0]:
+@nb.njit(cache=True, fastmath=FASTMATH)
+def limit_code(x, i, refs, r, j, limits):
+    """Termination code of state row i against reference ``refs[r, j]`` and
+    ``limits = (max_tilt_rad, max_position_error_m)``."""
+    for k in range(x.shape[1]):
+        if not math.isfinite(x[i, k]):
+            return CODE_NONFINITE
+    if abs(x[i, 0]) > limits[0] or abs(x[i, 2]) > limits[0]:
         return CODE_TILT
-    ex, ey, ez = ref[0] - x[6], ref[1] - x[8], ref[2] - x[10]
+    ex, ey, ez = refs[r, j, 0] - x[i, 6], refs[r, j, 1] - x[i, 8], refs[r, j, 2] - x[i, 10]
     if ex * ex + ey * ey + ez * ez > limits[1] * limits[1]:
         return CODE_POSITION
     return CODE_OK
 
 
-@nb.njit(cache=True)
-def observe(x, ref, mem, u_hover, u_scale, out):
-    """The observation row (see QuadFLCEnv's table): the cascade's 14 error features, the previous
-    desired roll and pitch, the applied U normalised about hover, the reference velocity."""
-    f = error_features(load_state(x), ref)
-    for i in range(14):
-        out[i] = f[i]
-    out[14] = mem[0]
-    out[15] = mem[1]
-    for i in range(4):
-        out[16 + i] = (x[12 + i] - u_hover[i]) / u_scale[i]
-    out[20] = ref[4]
-    out[21] = ref[5]
-    out[22] = ref[6]
+@nb.njit(cache=True, fastmath=FASTMATH)
+def observe(x, i, refs, j, mem, u_hover, u_scale, low, high, out):
+    """Observation row i (see QuadFLCEnv's table), clipped to [low, high]: the cascade's 14 error
+    features, the previous desired roll and pitch, the applied U normalised about hover, the
+    reference velocity."""
+    f = error_features(load_state(x, i), refs, i, j)
+    for k in range(14):
+        out[i, k] = f[k]
+    out[i, 14] = mem[i, 0]
+    out[i, 15] = mem[i, 1]
+    for k in range(4):
+        out[i, 16 + k] = (x[i, 12 + k] - u_hover[k]) / u_scale[k]
+    out[i, 20] = refs[i, j, 4]
+    out[i, 21] = refs[i, j, 5]
+    out[i, 22] = refs[i, j, 6]
+    for k in range(OBS_SIZE):
+        out[i, k] = min(max(out[i, k], low[k]), high[k])
 
 
-@nb.njit(cache=True, parallel=True, error_model="numpy")
+@nb.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
 def rollout_kernel(x0, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
                    states, u_log, angle_log, diverged_at):
     """Fly N vehicles for ``n_steps`` control steps of one substep each (simulate()).
 
-    Logs states (N, T+1, 16), commanded U (N, T, 4) and desired (phi_d, theta_d) (N, T, 2).  A
-    vehicle that leaves ``limits`` stops; its remaining log rows are NaN and ``diverged_at`` holds
-    the index of the first bad state (-1 if it never diverged)."""
-    for i in nb.prange(x0.shape[0]):
-        x = x0[i].copy()
-        mem = np.zeros(8)
-        states[i, 0] = x
+    ``refs`` (N, T+1, 8), ``gains`` (N, 6, 3).  Logs states (N, T+1, 16), commanded U (N, T, 4)
+    and desired (phi_d, theta_d) (N, T, 2).  A vehicle that leaves ``limits`` stops; its
+    remaining log rows are NaN and ``diverged_at`` holds the index of the first bad state (-1 if
+    it never diverged)."""
+    n = x0.shape[0]
+    x = x0.copy()
+    mem = np.zeros((n, 8))
+    for i in nb.prange(n):
+        pi = load_params(p, i)
+        for c in range(16):
+            states[i, 0, c] = x[i, c]
         diverged_at[i] = -1
-        code0 = limit_code(x, refs[i, 0], limits)
-        if code0 != CODE_OK:
+        if limit_code(x, i, refs, i, 0, limits) != CODE_OK:
             diverged_at[i] = 0
         for k in range(n_steps):
             if diverged_at[i] >= 0:
-                states[i, k + 1] = np.nan
-                u_log[i, k] = np.nan
-                angle_log[i, k] = np.nan
+                for c in range(16):
+                    states[i, k + 1, c] = np.nan
+                for c in range(4):
+                    u_log[i, k, c] = np.nan
+                angle_log[i, k, 0] = np.nan
+                angle_log[i, k, 1] = np.nan
                 continue
-            uc, _ = advance(x, mem, k, k == 0, refs[i, k:], p[i], terms[i], law, gains[i], _ONES6, _ZEROS6,
+            uc, _ = advance(x, mem, i, k, k == 0, refs, k, pi, terms, law, gains, i, _ONES6, _ZEROS6,
                             (0.0, 0.0, 0.0, 0.0), cc, dt, 1, u_hover, u_scale)
-            for j in range(4):
-                u_log[i, k, j] = uc[j]
-            angle_log[i, k, 0] = mem[0]
-            angle_log[i, k, 1] = mem[1]
-            states[i, k + 1] = x
-            if limit_code(x, refs[i, k + 1], limits) != CODE_OK:
+            for c in range(4):
+                u_log[i, k, c] = uc[c]
+            angle_log[i, k, 0] = mem[i, 0]
+            angle_log[i, k, 1] = mem[i, 1]
+            for c in range(16):
+                states[i, k + 1, c] = x[i, c]
+            if limit_code(x, i, refs, i, k + 1, limits) != CODE_OK:
                 diverged_at[i] = k + 1
 
 
-@nb.njit(cache=True, parallel=True, error_model="numpy")
-def env_step_kernel(x, mem, step, refs, p, terms, base_gains, action, prev_action, mode, cc, dt, n_sub,
-                    u_hover, u_scale, residual_scale, log_gain_range, limits, obs, costs, codes):
+@nb.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
+def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
+                    n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+                    obs, reward, reward_terms, codes, acc):
     """One env step of N envs (the vector env and the single env, N = 1).
 
-    ``step`` (N,) is each env's env-step index; ``refs`` (N, n_sub + 1, 8) the references at the
-    substeps and at the end of the step.  Writes observations (N, OBS_SIZE), costs (N, 4) =
-    (|e_pos|^2, e_psi^2, mean normalised effort, |a - a_prev|^2) and termination codes (N,).
-    A non-finite state is rolled back to the last finite one (so observations stay finite)."""
+    ``step`` (N,) is each env's env-step index and ``n_steps`` its episode length; ``refs``
+    (N, n_sub + 1, 8) the references at the substeps and at the end of the step, filled here from
+    ``coefs`` unless ``custom[i]`` (then the caller filled them); ``base_gains`` (1, 6, 3);
+    ``weights`` = (position, yaw, effort, smoothness, termination).  Writes observations
+    (N, OBS_SIZE), rewards (N,) and their five terms (N, 5), termination codes (N,), and
+    accumulates the episode metrics in ``acc`` (N, 7) = ISE x, y, z, psi, IAE position, effort,
+    max tilt (deg).  A non-finite state is rolled back to the last finite one (so observations
+    stay finite)."""
     n_act = action.shape[1]
+    dte = dt * n_sub
     for i in nb.prange(x.shape[0]):
+        if not custom[i]:
+            sine_sum_row(coefs, i, step[i], n_sub, dt, refs)
         first = step[i] == 0
-        x_prev = x[i].copy()
-        a = action[i]
+        x_prev = load_state(x, i)
+        u_prev = load_applied(x, i)
         gu = _ONES6
         res = _ZEROS6
         ud = (0.0, 0.0, 0.0, 0.0)
         law = LAW_FLC
         if mode == MODE_GAINS:
-            gu = (math.exp(a[0] * log_gain_range), math.exp(a[1] * log_gain_range), math.exp(a[2] * log_gain_range),
-                  math.exp(a[3] * log_gain_range), math.exp(a[4] * log_gain_range), math.exp(a[5] * log_gain_range))
+            r = log_gain_range
+            gu = (math.exp(action[i, 0] * r), math.exp(action[i, 1] * r), math.exp(action[i, 2] * r),
+                  math.exp(action[i, 3] * r), math.exp(action[i, 4] * r), math.exp(action[i, 5] * r))
         elif mode == MODE_RESIDUAL:
             s = residual_scale
-            res = (a[0] * s * base_gains[0, 2], a[1] * s * base_gains[1, 2], a[2] * s * base_gains[2, 2],
-                   a[3] * s * base_gains[3, 2], a[4] * s * base_gains[4, 2], a[5] * s * base_gains[5, 2])
+            res = (action[i, 0] * s * base_gains[0, 0, 2], action[i, 1] * s * base_gains[0, 1, 2],
+                   action[i, 2] * s * base_gains[0, 2, 2], action[i, 3] * s * base_gains[0, 3, 2],
+                   action[i, 4] * s * base_gains[0, 4, 2], action[i, 5] * s * base_gains[0, 5, 2])
         else:
             law = LAW_NONE
-            ud = (u_hover[0] + a[0] * u_scale[0], u_hover[1] + a[1] * u_scale[1],
-                  u_hover[2] + a[2] * u_scale[2], u_hover[3] + a[3] * u_scale[3])
-            # the paper cascade's desired angles, kept for the observation (its memory)
-            f = error_features(load_state(x[i]), refs[i, 0])
-            out = cascade_law(LAW_FLC, f, mem[i, 0], mem[i, 1], first, base_gains, _ONES6, _ZEROS6, mem[i, 2:], cc)
+            ud = (u_hover[0] + action[i, 0] * u_scale[0], u_hover[1] + action[i, 1] * u_scale[1],
+                  u_hover[2] + action[i, 2] * u_scale[2], u_hover[3] + action[i, 3] * u_scale[3])
+            # the base cascade's desired angles, kept for the observation (its memory)
+            f = error_features(x_prev, refs, i, 0)
+            out = cascade_law(LAW_FLC, f, mem[i, 0], mem[i, 1], first, base_gains, 0, _ONES6, _ZEROS6, mem, i, cc)
             mem[i, 0] = out[4]
             mem[i, 1] = out[5]
-        _, effort = advance(x[i], mem[i], step[i] * n_sub, first, refs[i], p[i], terms[i], law, base_gains, gu, res, ud,
-                            cc, dt, n_sub, u_hover, u_scale)
-        ref_end = refs[i, n_sub]
-        code = limit_code(x[i], ref_end, limits)
+        _, effort = advance(x, mem, i, step[i] * n_sub, first, refs, 0, load_params(p, i), terms, law, base_gains, 0,
+                            gu, res, ud, cc, dt, n_sub, u_hover, u_scale)
+        code = limit_code(x, i, refs, i, n_sub, limits)
         if code == CODE_NONFINITE:
-            x[i] = x_prev
+            store_state(x, i, x_prev, u_prev)
         codes[i] = code
-        observe(x[i], ref_end, mem[i], u_hover, u_scale, obs[i])
-        e2 = obs[i, 0] * obs[i, 0] + obs[i, 1] * obs[i, 1] + obs[i, 2] * obs[i, 2]
-        costs[i, 0] = min(e2, limits[1] * limits[1])
-        costs[i, 1] = obs[i, 6] * obs[i, 6]
-        costs[i, 2] = effort / n_sub if math.isfinite(effort) else 4.0 * 1e6
+        observe(x, i, refs, n_sub, mem, u_hover, u_scale, obs_low, obs_high, obs)
+        # reward terms (see RewardWeights)
+        e2 = min(obs[i, 0] * obs[i, 0] + obs[i, 1] * obs[i, 1] + obs[i, 2] * obs[i, 2], limits[1] * limits[1])
+        eff = effort / n_sub
+        eff = min(eff, 1e6) if math.isfinite(eff) else 1e6
         da = 0.0
         for j in range(n_act):
-            d = a[j] - prev_action[i, j]
+            d = action[i, j] - prev_action[i, j]
             da += d * d
-        costs[i, 3] = da
+        r_pos = -dte * weights[0] * e2
+        r_yaw = -dte * weights[1] * obs[i, 6] * obs[i, 6]
+        r_eff = -dte * weights[2] * eff
+        r_smooth = -dte * weights[3] * da
+        r_term = 0.0
+        if code != CODE_OK:
+            remaining = max(n_steps[i] - step[i] - 1, 0) * dte
+            r_term = -weights[4] * weights[0] * limits[1] * limits[1] * remaining
+        reward_terms[i, 0] = r_pos
+        reward_terms[i, 1] = r_yaw
+        reward_terms[i, 2] = r_eff
+        reward_terms[i, 3] = r_smooth
+        reward_terms[i, 4] = r_term
+        reward[i] = r_pos + r_yaw + r_eff + r_smooth + r_term
+        # episode metrics
+        acc[i, 0] += obs[i, 0] * obs[i, 0] * dte
+        acc[i, 1] += obs[i, 1] * obs[i, 1] * dte
+        acc[i, 2] += obs[i, 2] * obs[i, 2] * dte
+        acc[i, 3] += obs[i, 6] * obs[i, 6] * dte
+        acc[i, 4] += math.sqrt(e2) * dte
+        acc[i, 5] += eff * dte
+        ct = min(max(math.cos(x[i, 0]) * math.cos(x[i, 2]), -1.0), 1.0)
+        acc[i, 6] = max(acc[i, 6], math.degrees(math.acos(ct)))
+        for j in range(n_act):
+            prev_action[i, j] = action[i, j]
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, fastmath=FASTMATH)
+def sine_sum_row(coefs, i, step, n_sub, dt, out):
+    """References of vehicle i's SineSum trajectory (coefficients (N, 4, 11)) at the substeps of
+    env step ``step`` and at its end: out[i] (n_sub + 1, 8) = values then rates."""
+    for j in range(n_sub + 1):
+        t = (step * n_sub + j) * dt
+        for a in range(4):
+            v = coefs[i, a, 0] + coefs[i, a, 1] * t
+            r = coefs[i, a, 1]
+            for k in range(3):
+                amp = coefs[i, a, 2 + 3 * k]
+                if amp != 0.0:
+                    w = coefs[i, a, 3 + 3 * k]
+                    ph = w * t + coefs[i, a, 4 + 3 * k]
+                    v += amp * math.sin(ph)
+                    r += amp * w * math.cos(ph)
+            out[i, j, a] = v
+            out[i, j, 4 + a] = r
+
+
+@nb.njit(cache=True, parallel=True, fastmath=FASTMATH)
 def sine_sum_refs(coefs, step, n_sub, dt, out):
-    """References of SineSum trajectories (coefficients (N, 4, 11)) at the substeps of the env
-    step ``step`` (N,) and at its end: out (N, n_sub + 1, 8) = values then rates."""
+    """``sine_sum_row`` for every vehicle."""
     for i in nb.prange(coefs.shape[0]):
-        for j in range(n_sub + 1):
-            t = (step[i] * n_sub + j) * dt
-            for a in range(4):
-                c = coefs[i, a]
-                v = c[0] + c[1] * t
-                r = c[1]
-                for k in range(3):
-                    amp = c[2 + 3 * k]
-                    if amp != 0.0:
-                        w = c[3 + 3 * k]
-                        ph = w * t + c[4 + 3 * k]
-                        v += amp * math.sin(ph)
-                        r += amp * w * math.cos(ph)
-                out[i, j, a] = v
-                out[i, j, 4 + a] = r
+        sine_sum_row(coefs, i, step[i], n_sub, dt, out)
 
 
-@nb.njit(cache=True)
-def reset_memory(x, ref, gains, cc, mem):
-    """Memory at the start of an episode: PID integrals zero, the previous desired roll and pitch
-    set to the cascade's current ones (so the first desired-angle rates are zero)."""
-    for i in range(mem.shape[0]):
-        mem[i] = 0.0
-    f = error_features(load_state(x), ref)
-    out = cascade_law(LAW_FLC, f, 0.0, 0.0, True, gains, _ONES6, _ZEROS6, mem[2:], cc)
-    mem[0] = out[4]
-    mem[1] = out[5]
+@nb.njit(cache=True, fastmath=FASTMATH)
+def reset_memory(x, i, refs, gains, cc, mem):
+    """Memory of vehicle i at the start of an episode: PID integrals zero, the previous desired
+    roll and pitch set to the cascade's current ones (so the first desired-angle rates are zero)."""
+    for k in range(mem.shape[1]):
+        mem[i, k] = 0.0
+    f = error_features(load_state(x, i), refs, i, 0)
+    out = cascade_law(LAW_FLC, f, 0.0, 0.0, True, gains, 0, _ONES6, _ZEROS6, mem, i, cc)
+    mem[i, 0] = out[4]
+    mem[i, 1] = out[5]

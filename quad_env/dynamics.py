@@ -30,30 +30,51 @@ STATE_NAMES = ("phi", "dphi", "theta", "dtheta", "psi", "dpsi", "x", "dx", "y", 
 STATE_SIZE = 12
 LAG_STATE_SIZE = 16  # the 12 states of Eq. 10, then the applied U1..U4 (the rotor-lag states)
 
-_jit = nb.njit(cache=True, fastmath=False, error_model="numpy")
+#: fastmath flags that keep IEEE NaN/inf semantics (the divergence checks rely on them) and give
+#: the same result in every caller: fused multiply-add, reciprocal, no signed zeros
+FASTMATH = {"contract", "arcp", "nsz"}
+_jit = nb.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 
 
 @_jit
-def disturbance_at(terms, t):
-    """The six acceleration terms of a term table (see quad_env.disturbance) at time t."""
+def disturbance_at(terms, i, t):
+    """The six acceleration terms of vehicle i's term table (see quad_env.disturbance) at time t."""
     d0 = d1 = d2 = d3 = d4 = d5 = 0.0
-    for j in range(terms.shape[0]):
-        kind = terms[j, 0]
-        if kind < 0.0 or t < terms[j, 1] or t >= terms[j, 2]:
+    for j in range(terms.shape[1]):
+        kind = terms[i, j, 0]
+        if kind < 0.0 or t < terms[i, j, 1] or t >= terms[i, j, 2]:
             continue
         if kind == 0.0:
-            dt = t - terms[j, 3]
-            w = terms[j, 4]
+            dt = t - terms[i, j, 3]
+            w = terms[i, j, 4]
             s = math.exp(-(dt * dt) / (2.0 * w * w))
         else:
             s = 1.0
-        d0 += s * terms[j, 5]
-        d1 += s * terms[j, 6]
-        d2 += s * terms[j, 7]
-        d3 += s * terms[j, 8]
-        d4 += s * terms[j, 9]
-        d5 += s * terms[j, 10]
+        d0 += s * terms[i, j, 5]
+        d1 += s * terms[i, j, 6]
+        d2 += s * terms[i, j, 7]
+        d3 += s * terms[i, j, 8]
+        d4 += s * terms[i, j, 9]
+        d5 += s * terms[i, j, 10]
     return (d0, d1, d2, d3, d4, d5)
+
+
+@_jit
+def load_params(p, i):
+    """Row i of a (N, 20) parameter array as a tuple (no array views in the hot loops)."""
+    return (
+        p[i, 0], p[i, 1], p[i, 2], p[i, 3], p[i, 4], p[i, 5], p[i, 6], p[i, 7], p[i, 8], p[i, 9],
+        p[i, 10], p[i, 11], p[i, 12], p[i, 13], p[i, 14], p[i, 15], p[i, 16], p[i, 17], p[i, 18], p[i, 19],
+    )  # fmt: skip
+
+
+@_jit
+def ideal_actuators(p):
+    """A parameter tuple with k = 1 and tau = 0."""
+    return (
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9],
+        p[10], p[11], p[12], p[13], p[14], p[15], p[16], p[17], 1.0, 0.0,
+    )  # fmt: skip
 
 
 @_jit
@@ -73,14 +94,20 @@ def rotor_speeds(u, p):
 
 
 @_jit
-def state_derivative(x, u, p, d):
-    """Eq. 13 (with Eq. 5 for Ux, Uy and the gyroscopic Omega of Eq. 6) plus delta.
-
-    ``x`` is the 12-tuple of Eq. 10, ``u`` the applied (U1, U2, U3, U4), ``p`` the parameter array,
-    ``d`` the six acceleration disturbances.  Returns the 12-tuple dX/dt.
-    """
+def gyro_speed(u, p):
+    """Omega = w1 - w2 + w3 - w4 of Eq. 4 (rad/s), from the applied U."""
     w1, w2, w3, w4 = rotor_speeds(u, p)
-    omega = w1 - w2 + w3 - w4
+    return w1 - w2 + w3 - w4
+
+
+@_jit
+def state_derivative(x, u, p, d, omega):
+    """Eq. 13 (with Eq. 5 for Ux, Uy) plus delta.
+
+    ``x`` is the 12-tuple of Eq. 10, ``u`` the applied (U1, U2, U3, U4), ``p`` the parameter
+    tuple (``load_params``), ``d`` the six acceleration disturbances, ``omega`` the gyroscopic
+    rotor speed of ``u`` (:func:`gyro_speed`).  Returns the 12-tuple dX/dt.
+    """
     sphi, cphi = math.sin(x[0]), math.cos(x[0])
     sth, cth = math.sin(x[2]), math.cos(x[2])
     spsi, cpsi = math.sin(x[4]), math.cos(x[4])
@@ -123,11 +150,10 @@ def _lag(target, u0, f):
 
 
 @_jit
-def rk4_lag_step(x, u_applied, u_cmd, t, h, p, terms):
-    """One RK4 step of Eq. 13 from (x, U_applied) under the held command U_cmd.
-
-    Returns ``(x_next, u_applied_next)``.  With tau = 0 the applied U is k U_cmd at every stage.
-    """
+def rk4_lag_step(x, u_applied, u_cmd, t, h, p, terms, i):
+    """One RK4 step of Eq. 13 from (x, U_applied) under the held command U_cmd, with vehicle i's
+    disturbance terms.  Returns ``(x_next, u_applied_next)``.  With tau = 0 the applied U is
+    k U_cmd at every stage."""
     k = p[_K]
     target = (k * u_cmd[0], k * u_cmd[1], k * u_cmd[2], k * u_cmd[3])
     tau = p[_TAU]
@@ -139,13 +165,16 @@ def rk4_lag_step(x, u_applied, u_cmd, t, h, p, terms):
         u_start = target
         u_mid = target
         u_end = target
-    d_start = disturbance_at(terms, t)
-    d_mid = disturbance_at(terms, t + 0.5 * h)
-    d_end = disturbance_at(terms, t + h)
-    k1 = state_derivative(x, u_start, p, d_start)
-    k2 = state_derivative(_axpy(x, 0.5 * h, k1), u_mid, p, d_mid)
-    k3 = state_derivative(_axpy(x, 0.5 * h, k2), u_mid, p, d_mid)
-    k4 = state_derivative(_axpy(x, h, k3), u_end, p, d_end)
+    d_start = disturbance_at(terms, i, t)
+    d_mid = disturbance_at(terms, i, t + 0.5 * h)
+    d_end = disturbance_at(terms, i, t + h)
+    w_start = gyro_speed(u_start, p)
+    w_mid = gyro_speed(u_mid, p)
+    w_end = gyro_speed(u_end, p)
+    k1 = state_derivative(x, u_start, p, d_start, w_start)
+    k2 = state_derivative(_axpy(x, 0.5 * h, k1), u_mid, p, d_mid, w_mid)
+    k3 = state_derivative(_axpy(x, 0.5 * h, k2), u_mid, p, d_mid, w_mid)
+    k4 = state_derivative(_axpy(x, h, k3), u_end, p, d_end, w_end)
     h6 = h / 6.0
     x_next = (
         x[0] + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
@@ -165,32 +194,37 @@ def rk4_lag_step(x, u_applied, u_cmd, t, h, p, terms):
 
 
 @_jit
-def load_state(x):
-    """The 12 plant states of a state row as a tuple."""
-    return (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
+def load_state(x, i):
+    """The 12 plant states of row i of a state array as a tuple."""
+    return (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7], x[i, 8], x[i, 9], x[i, 10], x[i, 11])
 
 
 @_jit
-def store_state(row, xs, us):
-    for i in range(12):
-        row[i] = xs[i]
-    for i in range(4):
-        row[12 + i] = us[i]
+def load_applied(x, i):
+    """The applied U1..U4 (rotor-lag states) of row i."""
+    return (x[i, 12], x[i, 13], x[i, 14], x[i, 15])
 
 
-@nb.njit(cache=True, parallel=True)
+@_jit
+def store_state(x, i, xs, us):
+    for j in range(12):
+        x[i, j] = xs[j]
+    for j in range(4):
+        x[i, 12 + j] = us[j]
+
+
+@nb.njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _rk4_batch(x, u, t, h, p, terms, lag, out):
     for i in nb.prange(x.shape[0]):
-        xs = load_state(x[i])
+        xs = load_state(x, i)
         uc = (u[i, 0], u[i, 1], u[i, 2], u[i, 3])
-        ua = (x[i, 12], x[i, 13], x[i, 14], x[i, 15]) if lag else uc
-        pi = p[i]
-        if not lag:
-            # ideal actuators: U is applied as given (k = 1, tau = 0)
-            pi = pi.copy()
-            pi[_K] = 1.0
-            pi[_TAU] = 0.0
-        xn, un = rk4_lag_step(xs, ua, uc, t[i], h, pi, terms[i])
+        pi = load_params(p, i)
+        if lag:
+            ua = load_applied(x, i)
+        else:
+            ua = uc
+            pi = ideal_actuators(pi)  # ideal actuators: U is applied as given
+        xn, un = rk4_lag_step(xs, ua, uc, t[i], h, pi, terms, i)
         for j in range(12):
             out[i, j] = xn[j]
         if lag:
@@ -229,7 +263,7 @@ def rk4_step(
     n = x.shape[0]
     tt = np.broadcast_to(np.asarray(t, dtype=np.float64), (n,)).copy()
     p = np.tile(params.to_array(), (n, 1))
-    terms = np.repeat(stack_terms([resolve_disturbance(disturbance)])[None, 0], n, axis=0)
+    terms = np.repeat(stack_terms([resolve_disturbance(disturbance)]), n, axis=0)
     lag = x.shape[1] == LAG_STATE_SIZE
     out = np.empty_like(x)
     _rk4_batch(np.ascontiguousarray(x), np.ascontiguousarray(u), tt, dt, p, terms, lag, out)
@@ -243,6 +277,7 @@ def derivative(state: np.ndarray, U: np.ndarray, params: QuadParams, t: float = 
     if x.shape != (STATE_SIZE,):
         raise ValueError(f"state must have shape (12,), got {x.shape}")
     u = tuple(float(v) for v in np.asarray(U, dtype=np.float64).reshape(4))
-    d = disturbance_at(stack_terms([resolve_disturbance(disturbance)])[0], float(t))
-    return np.array(state_derivative(tuple(x), u, params.to_array(), d))
+    p = tuple(params.to_array())
+    d = disturbance_at(stack_terms([resolve_disturbance(disturbance)]), 0, float(t))
+    return np.array(state_derivative(tuple(x), u, p, d, gyro_speed(u, p)))
 

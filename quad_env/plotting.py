@@ -48,14 +48,21 @@ def _save(fig: Figure, path) -> None:
         fig.savefig(path, dpi=fig.dpi)
 
 
-def _mark_time_axis(ax, log: FlightLog) -> None:
+def _view_end(log: FlightLog) -> float:
+    """End of the time axes: the whole flight, or shortly after a divergence (the rest is NaN)."""
+    if log.diverged_at is None:
+        return float(log.t[-1])
+    return float(min(log.t[-1], log.diverged_at + max(1.0, 0.25 * log.diverged_at)))
+
+
+def _mark_time_axis(ax, log: FlightLog, t_end: float | None = None) -> None:
     """Shade the disturbance window and mark the divergence time on a time axis."""
     if log.disturbance_window is not None:
         lo, hi = log.disturbance_window
         ax.axvspan(max(lo, log.t[0]), min(hi, log.t[-1]), color=DISTURBANCE, alpha=0.13, lw=0, zorder=0)
     if log.diverged_at is not None:
         ax.axvline(log.diverged_at, color=DIVERGED, ls="--", lw=1.2, zorder=5)
-    ax.set_xlim(log.t[0], log.t[-1])
+    ax.set_xlim(log.t[0], log.t[-1] if t_end is None else t_end)
     ax.grid(True, lw=0.4, alpha=0.5)
     ax.tick_params(labelsize=8)
 
@@ -100,13 +107,16 @@ def _metrics_text(log: FlightLog) -> str:
         lo, hi = log.disturbance_window
         lines.append(f"disturbance  {lo:.0f}-{hi:.0f} s")
     lines.append("diverged     " + ("no" if log.diverged_at is None else f"at t = {log.diverged_at:.2f} s"))
+    if log.diverged_at is not None:
+        lines.append(f"(time axes end at {_view_end(log):.2f} s of {log.t[-1]:.0f} s)")
     return "\n".join(lines)
 
 
 def _best_view(points: np.ndarray, default=(30.0, -60.0)) -> tuple[float, float]:
     """(elev, azim) in degrees from which the path looks largest (so a planar ellipse is not
-    seen edge-on): the view maximising the area of the projected spread of ``points`` (n, 3),
-    in the axes' normalised box coordinates; matplotlib's default unless another is 20 % better."""
+    seen edge-on): the oblique view maximising the area of the projected spread of ``points``
+    (n, 3) in the axes' normalised box coordinates; matplotlib's default unless another is 20 %
+    better."""
     pts = points[np.isfinite(points).all(axis=1)]
     if len(pts) < 3:
         return default
@@ -121,8 +131,15 @@ def _best_view(points: np.ndarray, default=(30.0, -60.0)) -> tuple[float, float]
         basis = np.stack([u, v])
         return float(np.linalg.det(basis @ cov @ basis.T))
 
-    best = max(((e, a) for e in (15.0, 25.0, 35.0, 45.0) for a in np.arange(-180.0, 180.0, 15.0)), key=lambda ea: area(*ea))
+    # oblique views only (azimuth 30-60 deg off every axis): a view along an axis flattens the box
+    azimuths = [q + d for q in (-180.0, -90.0, 0.0, 90.0) for d in (30.0, 45.0, 60.0)]
+    best = max(((e, a) for e in (20.0, 30.0) for a in azimuths), key=lambda ea: area(*ea))
     return best if area(*best) > 1.2 * area(*default) else default
+
+
+def _is_setpoint(reference: np.ndarray) -> bool:
+    """A constant position reference: its 3D path is one point, drawn as a marker."""
+    return bool(np.ptp(reference[:, :3], axis=0).max() <= 1e-9)
 
 
 def _legend_handles(log: FlightLog, base: list) -> list:
@@ -143,26 +160,26 @@ def plot_flight(log: FlightLog, path=None, title: str | None = None) -> Figure:
     the 3D path against the reference path and a box of metrics.  Saves a PNG at ``path`` if given.
     """
     fig = _new_figure()
-    gs = fig.add_gridspec(3, 5, width_ratios=[1, 1, 1, 1, 1.7], left=0.045, right=0.985, bottom=0.065, top=0.885,
+    gs = fig.add_gridspec(3, 5, width_ratios=[1, 1, 1, 1, 1.8], left=0.045, right=0.945, bottom=0.065, top=0.885,
                           wspace=0.32, hspace=0.42)
+    t_end = _view_end(log)
+    n = int(np.searchsorted(log.t, t_end, side="right"))  # samples on the time axes
     t = log.t
     tu = t[:-1]
     st = log.state
     ref = log.reference
 
     # (1) positions and yaw against the reference
-    pos_axes = []
-    for j, (name, col, unit) in enumerate((("x", 6, "m"), ("y", 8, "m"), ("z", 10, "m"), ("psi", 4, "deg"))):
+    for j, (name, col, unit) in enumerate((("x", 6, "m"), ("y", 8, "m"), ("z", 10, "m"), ("ψ", 4, "deg"))):
         ax = fig.add_subplot(gs[0, j])
-        y, r = st[:, col], ref[:, ["x", "y", "z", "psi"].index(name)]
+        y, r = st[:, col], ref[:, j]  # reference columns: x_d, y_d, z_d, psi_d
         if unit == "deg":
             y, r = np.degrees(y), np.degrees(r)
         ax.plot(t, r, color=REFERENCE, ls="--", lw=1.3)
         ax.plot(t, y, color=ACTUAL, lw=1.3)
-        _finite_limits(ax, y, r)
-        ax.set_title(f"{'ψ' if name == 'psi' else name} ({unit})", fontsize=10)
-        _mark_time_axis(ax, log)
-        pos_axes.append(ax)
+        _finite_limits(ax, y[:n], r[:n])
+        ax.set_title(f"{name} ({unit})", fontsize=10)
+        _mark_time_axis(ax, log, t_end)
 
     # (2) roll and pitch against the desired angles of Eq. 7
     for j, (name, col) in enumerate((("φ", 0), ("θ", 2))):
@@ -171,9 +188,9 @@ def plot_flight(log: FlightLog, path=None, title: str | None = None) -> Figure:
         d = np.degrees(log.desired_angles[:, j])
         ax.plot(tu, d, color=REFERENCE, ls="--", lw=1.1)
         ax.plot(t, y, color=ACTUAL, lw=1.2)
-        _finite_limits(ax, y, d)
+        _finite_limits(ax, y[:n], d[:n])
         ax.set_title(f"{name} (deg) vs desired {name}$_d$", fontsize=10)
-        _mark_time_axis(ax, log)
+        _mark_time_axis(ax, log, t_end)
 
     # (3) tracking errors e = X_d - X
     e = log.errors
@@ -181,32 +198,32 @@ def plot_flight(log: FlightLog, path=None, title: str | None = None) -> Figure:
     for i, name in enumerate("xyz"):
         ax.plot(t, e[:, i], color=ERROR_COLOURS[name], lw=1.1, label=f"e$_{name}$")
     ax.axhline(0, color="0.3", lw=0.6)
-    _finite_limits(ax, e[:, :3], top_pad=0.3)
+    _finite_limits(ax, e[:n, :3], top_pad=0.3)
     ax.set_title("position errors (m)", fontsize=10)
     ax.legend(fontsize=8, loc="upper right", ncol=3, framealpha=0.8, handlelength=1.2, columnspacing=0.8)
-    _mark_time_axis(ax, log)
+    _mark_time_axis(ax, log, t_end)
     ax = fig.add_subplot(gs[1, 3])
     epsi = np.degrees(e[:, 3])
     ax.plot(t, epsi, color=ACTUAL, lw=1.1)
     ax.axhline(0, color="0.3", lw=0.6)
-    _finite_limits(ax, epsi)
+    _finite_limits(ax, epsi[:n])
     ax.set_title("yaw error e$_ψ$ (deg)", fontsize=10)
-    _mark_time_axis(ax, log)
+    _mark_time_axis(ax, log, t_end)
 
     # (4) control inputs: the command is held over each step (steps-post), the applied U is continuous
     for j in range(4):
         ax = fig.add_subplot(gs[2, j])
         ax.plot(tu, log.U[:, j], color=ACTUAL, lw=0.9, drawstyle="steps-post")
         ax.plot(t, log.U_applied[:, j], color=APPLIED, lw=1.2)
-        _finite_limits(ax, log.U[:, j], log.U_applied[:, j])
+        _finite_limits(ax, log.U[:n, j], log.U_applied[:n, j])
         ax.set_title(f"U{j + 1} ({U_UNITS[j]})", fontsize=10)
         ax.set_xlabel("t (s)", fontsize=9)
-        _mark_time_axis(ax, log)
+        _mark_time_axis(ax, log, t_end)
 
     # (5) the 3D path (drawn in call order, so the markers stay on top of the lines)
     ax3 = fig.add_subplot(gs[0:2, 4], projection="3d", computed_zorder=False)
     ok = np.isfinite(st[:, [6, 8, 10]]).all(axis=1)
-    setpoint = np.ptp(ref[:, :3], axis=0).max() <= 1e-9
+    setpoint = _is_setpoint(ref)
     if not setpoint:
         ax3.plot(ref[:, 0], ref[:, 1], ref[:, 2], color=REFERENCE, ls="--", lw=1.3, label="reference")
     ax3.plot(st[:, 6], st[:, 8], st[:, 10], color=ACTUAL, lw=1.4, label="flown")
@@ -228,17 +245,17 @@ def plot_flight(log: FlightLog, path=None, title: str | None = None) -> Figure:
     ax3.set_zlabel("z (m)", fontsize=9, labelpad=1)
     ax3.tick_params(labelsize=8, pad=0)
     ax3.view_init(*_best_view(np.vstack([st[ok][:, [6, 8, 10]], ref[:, :3]])))
-    ax3.set_box_aspect(None, zoom=1.05)
+    ax3.set_box_aspect(None, zoom=1.1)
     ax3.set_title("3D path", fontsize=10, pad=0)
 
     # below the 3D path: its legend, then the metrics box
     axm = fig.add_subplot(gs[2, 4])
     axm.axis("off")
     handles, labels = ax3.get_legend_handles_labels()
-    axm.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 1.12), ncol=3, fontsize=8, title="3D path",
+    axm.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 1.3), ncol=3, fontsize=8, title="3D path",
                title_fontsize=8, framealpha=0.8)
-    axm.text(0.5, 0.0, _metrics_text(log), transform=axm.transAxes, va="bottom", ha="center", multialignment="left", family="monospace", fontsize=9,
-             bbox={"boxstyle": "round,pad=0.5", "facecolor": "#f6f6f6", "edgecolor": "0.6"})
+    axm.text(0.5, 0.0, _metrics_text(log), transform=axm.transAxes, va="bottom", ha="center", multialignment="left",
+             family="monospace", fontsize=9, bbox={"boxstyle": "round,pad=0.5", "facecolor": "#f6f6f6", "edgecolor": "0.6"})
 
     base = [Line2D([], [], color=ACTUAL, lw=1.3, label="flown / U commanded"),
             Line2D([], [], color=REFERENCE, ls="--", lw=1.3, label="reference / desired"),
@@ -261,13 +278,15 @@ def plot_comparison(logs: Mapping[str, FlightLog], path=None, title: str | None 
         raise ValueError("plot_comparison needs at least one FlightLog, got none")
     scenarios = {lg.scenario for lg in logs.values()}
     fig = _new_figure(figsize=(16.0, 8.0))
-    gs = fig.add_gridspec(2, 2, width_ratios=[1.25, 1], left=0.06, right=0.98, bottom=0.08, top=0.88, hspace=0.3, wspace=0.12)
+    gs = fig.add_gridspec(2, 2, width_ratios=[1.25, 1], left=0.06, right=0.95, bottom=0.08, top=0.85, hspace=0.3, wspace=0.12)
     ax_lin = fig.add_subplot(gs[0, 0])
     ax_log = fig.add_subplot(gs[1, 0], sharex=ax_lin)
-    ax3 = fig.add_subplot(gs[:, 1], projection="3d")
+    ax3 = fig.add_subplot(gs[:, 1], projection="3d", computed_zorder=False)
     palette = [f"C{i}" for i in range(10)]
     first = next(iter(logs.values()))
-    ax3.plot(first.reference[:, 0], first.reference[:, 1], first.reference[:, 2], color="0.35", ls="--", lw=1.3, label="reference")
+    ref = first.reference
+    if not _is_setpoint(ref):
+        ax3.plot(ref[:, 0], ref[:, 1], ref[:, 2], color="0.35", ls="--", lw=1.3)
     handles = []
     for i, (label, lg) in enumerate(logs.items()):
         c = palette[i % len(palette)]
@@ -275,7 +294,7 @@ def plot_comparison(logs: Mapping[str, FlightLog], path=None, title: str | None 
         rmse = _metric(lg, "rmse_position")
         text = f"{label} (RMSE {rmse:.3f} m" + (f", diverged at {lg.diverged_at:.2f} s)" if lg.diverged else ")")
         ax_lin.plot(lg.t, en, color=c, lw=1.3)
-        ax_log.semilogy(lg.t, np.maximum(en, 1e-6), color=c, lw=1.3)
+        ax_log.semilogy(lg.t, np.where(en > 0, en, np.nan), color=c, lw=1.3)
         ax3.plot(lg.state[:, 6], lg.state[:, 8], lg.state[:, 10], color=c, lw=1.3)
         handles.append(Line2D([], [], color=c, lw=2, label=text))
         for ax in (ax_lin, ax_log):
@@ -283,21 +302,35 @@ def plot_comparison(logs: Mapping[str, FlightLog], path=None, title: str | None 
                 ax.axvline(lg.diverged_at, color=c, ls="--", lw=1.0)
     for ax in (ax_lin, ax_log):
         _mark_time_axis(ax, first)
-    _finite_limits(ax_lin, *[_error_norm(lg) for lg in logs.values()])
+    ax3.view_init(*_best_view(np.vstack([first.reference[:, :3]] + [lg.state[:, [6, 8, 10]] for lg in logs.values()])))
+    norms = np.concatenate([_error_norm(lg) for lg in logs.values()])
+    _finite_limits(ax_lin, norms)
     ax_lin.set_ylim(bottom=0)
-    ax_lin.set_ylabel("|e_pos| (m)", fontsize=10)
-    ax_log.set_ylabel("|e_pos| (m, log)", fontsize=10)
+    positive = norms[np.isfinite(norms) & (norms > 0)]
+    if len(positive):  # at most six decades: below that the error is numerically zero
+        ax_log.set_ylim(max(positive.min(), positive.max() * 1e-6) / 1.5, positive.max() * 1.5)
+    x0 = first.state[0]
+    ax3.scatter([x0[6]], [x0[8]], [x0[10]], color="green", s=30, depthshade=False)
+    if _is_setpoint(ref):
+        ax3.scatter([ref[0, 0]], [ref[0, 1]], [ref[0, 2]], color="0.2", marker="x", s=50, lw=2, depthshade=False)
+    ax_lin.set_ylabel("$\\|e_{pos}\\|$ (m)", fontsize=10)
+    ax_log.set_ylabel("$\\|e_{pos}\\|$ (m, log scale)", fontsize=10)
     ax_log.set_xlabel("t (s)", fontsize=10)
-    ax_lin.set_title("position error norm", fontsize=11)
+    ax_lin.set_title("position error norm $\\|(x_d, y_d, z_d) - (x, y, z)\\|$", fontsize=11)
     ax3.set_xlabel("x (m)", fontsize=9)
     ax3.set_ylabel("y (m)", fontsize=9)
     ax3.set_zlabel("z (m)", fontsize=9)
     ax3.tick_params(labelsize=8)
     ax3.set_title("3D paths", fontsize=11)
-    handles.append(Line2D([], [], color="0.35", ls="--", lw=1.3, label="reference"))
+    if _is_setpoint(ref):
+        handles.append(Line2D([], [], color="0.2", marker="x", ls="none", markersize=7, mew=2, label="set-point"))
+    else:
+        handles.append(Line2D([], [], color="0.35", ls="--", lw=1.3, label="reference"))
+    handles.append(Line2D([], [], color="green", marker="o", ls="none", markersize=6, label="start"))
     if first.disturbance_window is not None:
         handles.append(Patch(color=DISTURBANCE, alpha=0.25, label="disturbance window"))
-    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.95), ncol=min(len(handles), 4), fontsize=9, frameon=False)
+    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.955), ncol=min(len(handles), 4), fontsize=9,
+               frameon=False)
     fig.suptitle(title or f"{' / '.join(sorted(scenarios))}: {', '.join(logs)}", fontsize=14, y=0.99)
     _save(fig, path)
     return fig

@@ -214,6 +214,7 @@ def _python_loop(controller, x0, refs, qp, terms, dt, n):
     states[0] = x0
     p = qp.to_array()[None]
     limits = np.array(DEFAULT_DIVERGENCE_LIMITS)
+    refs = np.ascontiguousarray(refs)
     x = x0[None].copy()
     out = np.empty_like(x)
     div_k = -1
@@ -223,7 +224,7 @@ def _python_loop(controller, x0, refs, qp, terms, dt, n):
         _rk4_batch(x, u[None], np.array([k * dt]), dt, p, terms, True, out)
         x[:] = out
         states[k + 1] = x[0]
-        if limit_code(x[0], refs[k + 1], limits) != 0:
+        if limit_code(x, 0, refs[None], 0, k + 1, limits) != 0:
             div_k = k + 1
             states[k + 1 :] = np.nan
             break

@@ -51,16 +51,23 @@ class EnvBatch:
         self.refs = np.zeros((n, d + 1, 8))
         self.prev_action = np.zeros((n, config.action_size))
         self.obs = np.zeros((n, OBS_SIZE))
-        self.costs = np.zeros((n, 4))
         self.codes = np.zeros(n, dtype=np.int64)
         self.acc = np.zeros((n, 7))  # ise x, y, z, psi; iae position; effort; max tilt (deg)
         self.scenarios: list[Scenario | None] = [None] * n
         self.vehicle: list[QuadParams] = [config.params] * n
         self.cc = config.cascade.constants(config.dt)
+        self.log_gain_range = math.log(config.gain_range)
         self.u_hover = config.u_hover
         self.limits = config.limits
         self.max_steps: int | None = None  # an outer cap on episode length (env steps)
         self.obs_low, self.obs_high = observation_bounds()
+        self.gains = np.ascontiguousarray(config.base_gains[None])  # (1, 6, 3): one gain set for all envs
+        self._custom_idx: list[int] = []
+        self.is_custom = np.zeros(n, dtype=np.bool_)
+        w = config.reward_weights
+        self.weights = np.array([w.position, w.yaw, w.effort, w.smoothness, w.termination])
+        self.reward = np.zeros(n)
+        self.reward_terms = np.zeros((n, len(REWARD_TERMS)))
 
     # reset -------------------------------------------------------------------------------------
     def reset_env(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
@@ -99,6 +106,8 @@ class EnvBatch:
         else:
             self.coefs[i] = 0.0
             self.custom[i] = traj
+        self.is_custom[i] = self.custom[i] is not None
+        self._custom_idx = list(np.nonzero(self.is_custom)[0])
         terms = disturbance.terms()
         if len(terms) > self.terms.shape[1]:
             grown = np.zeros((self.n, len(terms), TERM_SIZE))
@@ -116,18 +125,19 @@ class EnvBatch:
         self.acc[i] = 0.0
         self.codes[i] = CODE_OK
         self._fill_refs(np.array([i]))
-        ref0 = self.refs[i, 0]
-        reset_memory(self.x[i], ref0, cfg.base_gains, self.cc, self.mem[i])
-        observe(self.x[i], ref0, self.mem[i], self.u_hover, cfg.u_scale, self.obs[i])
-        np.clip(self.obs[i], self.obs_low, self.obs_high, out=self.obs[i])
+        reset_memory(self.x, i, self.refs, self.gains, self.cc, self.mem)
+        observe(self.x, i, self.refs, 0, self.mem, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
 
     # step --------------------------------------------------------------------------------------
-    def _fill_refs(self, idx: np.ndarray | None = None) -> None:
+    def _fill_refs(self, idx: np.ndarray | None = None, custom_only: bool = False) -> None:
+        """References of the current env step: built-in trajectories are evaluated by the compiled
+        core (inside the step kernel when ``custom_only``), user trajectories here."""
         cfg = self.cfg
         d = cfg.decimation
         if idx is None:
-            sine_sum_refs(self.coefs, self.step_idx, d, cfg.dt, self.refs)
-            custom = [i for i, c in enumerate(self.custom) if c is not None]
+            if not custom_only:
+                sine_sum_refs(self.coefs, self.step_idx, d, cfg.dt, self.refs)
+            custom = self._custom_idx
         else:
             out = np.empty((len(idx), d + 1, 8))
             sine_sum_refs(self.coefs[idx], self.step_idx[idx], d, cfg.dt, out)
@@ -139,52 +149,32 @@ class EnvBatch:
 
     def step(self, action: np.ndarray, bad_action: np.ndarray | None = None):
         """Advance all envs.  ``action`` is finite and clipped, shape (N, A); ``bad_action`` marks
-        envs whose action was non-finite (they do not move and terminate)."""
+        envs whose action was non-finite (they do not move and terminate).
+        Returns (reward, terminated, truncated, reward terms (N, 5) in REWARD_TERMS order)."""
         cfg = self.cfg
-        self._fill_refs()
-        if bad_action is not None and bad_action.any():
-            held = (self.x[bad_action].copy(), self.mem[bad_action].copy())
-        env_step_kernel(self.x, self.mem, self.step_idx, self.refs, self.p, self.terms, cfg.base_gains, action,
-                        self.prev_action, cfg.mode, self.cc, cfg.dt, cfg.decimation, self.u_hover, cfg.u_scale,
-                        cfg.residual_scale, math.log(cfg.gain_range), self.limits, self.obs, self.costs, self.codes)
-        if bad_action is not None and bad_action.any():
-            self.x[bad_action], self.mem[bad_action] = held
-            for i in np.nonzero(bad_action)[0]:
-                observe(self.x[i], self.refs[i, 0], self.mem[i], self.u_hover, cfg.u_scale, self.obs[i])
-        np.clip(self.obs, self.obs_low, self.obs_high, out=self.obs)
-        w = cfg.reward_weights
-        dte = cfg.dt_env
-        c = self.costs
-        terms = {
-            "reward_position": -dte * w.position * c[:, 0],
-            "reward_yaw": -dte * w.yaw * c[:, 1],
-            "reward_effort": -dte * w.effort * np.minimum(c[:, 2], 1e6),
-            "reward_smoothness": -dte * w.smoothness * c[:, 3],
-        }
+        self._fill_refs(custom_only=True)
+        bad = bad_action is not None and bool(bad_action.any())
+        if bad:
+            held = (self.x[bad_action].copy(), self.mem[bad_action].copy(), self.acc[bad_action].copy(),
+                    self.prev_action[bad_action].copy())
+        env_step_kernel(self.x, self.mem, self.step_idx, self.n_steps, self.coefs, self.is_custom, self.refs, self.p,
+                        self.terms, self.gains, action, self.prev_action, cfg.mode, self.cc, cfg.dt, cfg.decimation,
+                        self.u_hover, cfg.u_scale, cfg.residual_scale, self.log_gain_range, self.limits, self.obs_low,
+                        self.obs_high, self.weights, self.obs, self.reward, self.reward_terms, self.codes, self.acc)
         self.step_idx += 1
         terminated = self.codes != CODE_OK
-        if bad_action is not None:
+        if bad:
+            self.x[bad_action], self.mem[bad_action], self.acc[bad_action], self.prev_action[bad_action] = held
+            w = cfg.reward_weights
+            remaining = np.maximum(self.n_steps[bad_action] - self.step_idx[bad_action], 0) * cfg.dt_env
+            self.reward_terms[bad_action] = 0.0
+            self.reward_terms[bad_action, 4] = -w.termination * w.position * cfg.max_position_error**2 * remaining
+            self.reward[bad_action] = self.reward_terms[bad_action, 4]
+            for i in np.nonzero(bad_action)[0]:
+                observe(self.x, i, self.refs, 0, self.mem, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
             terminated |= bad_action
-        remaining = np.maximum(self.n_steps - self.step_idx, 0) * dte
-        terms["reward_termination"] = np.where(
-            terminated, -w.termination * w.position * cfg.max_position_error**2 * remaining, 0.0)
-        if bad_action is not None and bad_action.any():
-            for k in ("reward_position", "reward_yaw", "reward_effort", "reward_smoothness"):
-                terms[k][bad_action] = 0.0
-        reward = terms["reward_position"] + terms["reward_yaw"] + terms["reward_effort"] + terms["reward_smoothness"] + terms["reward_termination"]
         truncated = (self.step_idx >= self.n_steps) & ~terminated
-        # episode metrics
-        o = self.obs
-        self.acc[:, 0] += o[:, 0] ** 2 * dte
-        self.acc[:, 1] += o[:, 1] ** 2 * dte
-        self.acc[:, 2] += o[:, 2] ** 2 * dte
-        self.acc[:, 3] += o[:, 6] ** 2 * dte
-        self.acc[:, 4] += np.sqrt(c[:, 0]) * dte
-        self.acc[:, 5] += np.minimum(c[:, 2], 1e6) * dte
-        tilt = np.degrees(np.arccos(np.clip(np.cos(self.x[:, 0]) * np.cos(self.x[:, 2]), -1.0, 1.0)))
-        np.maximum(self.acc[:, 6], tilt, out=self.acc[:, 6])
-        self.prev_action[:] = action
-        return reward, terminated, truncated, terms
+        return self.reward, terminated, truncated, self.reward_terms
 
     # reporting ---------------------------------------------------------------------------------
     def termination_reason(self, i: int, bad_action: bool = False) -> str:

@@ -204,8 +204,8 @@ class QuadFLCEnv(gym.Env):
         b = self._batch
         info: dict[str, Any] = {"t": float(b.step_idx[0] * self.config.dt_env), "scenario": b.scenarios[0].name}
         if terms is not None:
-            for k in REWARD_TERMS:
-                info[k] = float(terms[k][0])
+            for j, k in enumerate(REWARD_TERMS):
+                info[k] = float(terms[0, j])
         return info
 
     # rendering -------------------------------------------------------------------------------------
@@ -249,9 +249,9 @@ def validate_actions(actions: np.ndarray, config: EnvConfig, argument: str) -> t
     n_act = config.action_size
     if actions.ndim != 2 or actions.shape[1] != n_act:
         raise ValueError(f"{argument} must have shape ({n_act},) per env for control={config.control!r}, got {actions.shape}")
-    finite = np.isfinite(actions).all(axis=1)
     bad = None
-    if not finite.all():
+    if not np.isfinite(actions).all():
+        finite = np.isfinite(actions).all(axis=1)
         if config.nonfinite_action == "raise":
             rows = np.nonzero(~finite)[0].tolist()
             raise ValueError(f"{argument} must be finite, got non-finite values in env(s) {rows}: {actions[~finite].tolist()} "

@@ -57,6 +57,7 @@ class QuadFLCSB3VecEnv(VecEnv):
         reward, terminated, truncated, _, bad = venv._step_no_autoreset(self._actions)
         obs = venv._batch.obs
         dones = terminated | truncated
+        reward = reward.copy()
         self._ep_return += reward
         self._ep_length += 1
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]

@@ -79,6 +79,7 @@ class QuadFLCVectorEnv(VectorEnv):
             if bad is not None:
                 bad &= ~resetting
         reward, terminated, truncated, terms = b.step(a, bad)
+        reward = reward.copy()
         info = self._base_info(terms)
         done = terminated | truncated
         if resetting.any():
@@ -112,9 +113,10 @@ class QuadFLCVectorEnv(VectorEnv):
         info: dict[str, Any] = {"t": self._batch.step_idx * self.config.dt_env}
         info["_t"] = np.ones(self.num_envs, dtype=bool)
         if terms is not None:
-            for k in REWARD_TERMS:
-                info[k] = terms[k].copy()
-                info[f"_{k}"] = np.ones(self.num_envs, dtype=bool)
+            everywhere = np.ones(self.num_envs, dtype=bool)
+            for j, k in enumerate(REWARD_TERMS):
+                info[k] = terms[:, j].copy()
+                info[f"_{k}"] = everywhere
         return info
 
     # used by the SB3 adapter ---------------------------------------------------------------------
