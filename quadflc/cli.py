@@ -1,0 +1,162 @@
+"""The ``quadflc`` command: fly the paper's scenarios and write their metrics and figures.
+
+``main`` is a click group.  A new subcommand lives in its own module ``quadflc/<name>.py`` as a
+``@click.command`` that takes what it shares with the others (``resolve_controller``, the
+``--params``/``--dt`` options, the metric tables) from :mod:`quadflc.common`, and is registered
+below with ``main.add_command``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from quad_env.scenarios import PAPER_SCENARIOS
+from quadflc.common import (
+    CONTROLLERS,
+    console,
+    dt_option,
+    err_console,
+    flight_metrics_table,
+    fly,
+    json_safe,
+    note_compiling,
+    params_option,
+    resolve_controller,
+    scenario_argument,
+    scenarios_metrics_table,
+    write_json,
+    write_rows_csv,
+)
+
+#: the scenarios ``quadflc paper`` flies: the registry's, in the paper's order (Section 5)
+PAPER_RUN = tuple(PAPER_SCENARIOS)
+
+_FILE = click.Path(dir_okay=False, writable=True, path_type=Path)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="quadflc", prog_name="quadflc")
+def main() -> None:
+    """QuadFLC: the quadrotor of Medjghou, Slimane and Chafaa with its six-FLC Takagi-Sugeno cascade.
+
+    Fly the paper's scenarios with the fuzzy controller (or a baseline), print tracking metrics and
+    write paper-style figures (positions and angles against the reference, tracking errors,
+    control inputs U1..U4, 3D path).
+    """
+
+
+@main.command("scenarios", short_help="List the scenarios (name, duration, description).")
+@click.option("--json", "as_json", is_flag=True, help="Print the list as JSON instead of a table.")
+def scenarios_command(as_json: bool) -> None:
+    """List the registered scenarios (name, duration, disturbance window, description)."""
+    rows = [{"name": s.name, "duration_s": s.duration, "disturbance_window_s": s.disturbance.active_window(),
+             "description": s.description} for s in PAPER_SCENARIOS.values()]
+    if as_json:
+        click.echo(json.dumps(json_safe(rows), indent=2))
+        return
+    table = Table(title="Scenarios (Section 5 of the paper)", title_justify="left")
+    table.add_column("name", no_wrap=True)
+    table.add_column("duration (s)", justify="right")
+    table.add_column("disturbance (s)", justify="right")
+    table.add_column("description")
+    for r in rows:
+        window = r["disturbance_window_s"]
+        window_text = "-" if window is None else f"{window[0]:g}-{window[1]:g}"
+        table.add_row(r["name"], f"{r['duration_s']:g}", window_text, r["description"])
+    console.print(table)
+
+
+def _controller_help() -> str:
+    names = "; ".join(f"'{k}': {v}" for k, v in CONTROLLERS.items())
+    return f"Controller to fly. {names}."
+
+
+@main.command("fly", short_help="Fly one scenario; print metrics, write figure/CSV/JSON.")
+@scenario_argument
+@click.option("--controller", default="flc", show_default=True, metavar="NAME", help=_controller_help())
+@click.option("--gains", default=None, metavar="NAME",
+              help="FLC gain set from baselines.fuzzy.gain_sets() ('paper' and the JSON files of baselines/gain_sets/). "
+                   "Default: the paper's gains. Only with --controller flc.")
+@params_option
+@dt_option
+@click.option("--plot", type=_FILE, default=None, metavar="FILE", help="Write the paper-style figure of the flight (PNG).")
+@click.option("--csv", "csv_path", type=_FILE, default=None, metavar="FILE",
+              help="Write the flight log, one row per time step (states, references, U commanded and applied, "
+                   "desired angles).")
+@click.option("--json", "json_path", type=_FILE, default=None, metavar="FILE",
+              help="Write the metrics as JSON (SI units, angles in rad; *_deg keys in degrees; NaN as null).")
+def fly_command(scenario: str, controller: str, gains: str | None, params: str, dt: float, plot: Path | None,
+                csv_path: Path | None, json_path: Path | None) -> None:
+    """Fly one SCENARIO (see `quadflc scenarios`) and print its tracking metrics.
+
+    RMSE per axis and of the position, maximum tilt, control effort, and for a set-point the
+    settling time (2 % band) and overshoot of each axis.  A flight that diverges stops there and
+    is reported as diverged.
+    """
+    ctrl = resolve_controller(controller, gains)
+    note_compiling()
+    with err_console.status(f"flying {scenario} with {ctrl.name}..."):
+        log = fly(scenario, ctrl, params, dt)
+    console.print(flight_metrics_table(log, f"{scenario}: {log.controller}, params {params}, dt {dt:g} s"))
+    if json_path is not None:
+        write_json(json_path, {"scenario": scenario, "controller": log.controller, "params": params, "dt": dt,
+                               "metrics": log.metrics})
+        err_console.print(f"metrics written to {json_path}", highlight=False)
+    if csv_path is not None:
+        csv_path.parent.mkdir(parents=True, exist_ok=True)
+        log.to_csv(csv_path)
+        err_console.print(f"flight log written to {csv_path}", highlight=False)
+    if plot is not None:
+        from quad_env.plotting import plot_flight
+
+        plot_flight(log, plot, title=f"{scenario}: {log.controller} (params {params}, dt {dt:g} s)")
+        err_console.print(f"figure written to {plot}", highlight=False)
+
+
+@main.command("paper", short_help="Fly the four paper scenarios with the FLC; table, figures.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("out"), show_default=True,
+              metavar="DIR", help="Directory for the figures and the metric files (created if missing).")
+@params_option
+@dt_option
+def paper_command(out_dir: Path, params: str, dt: float) -> None:
+    """Reproduce the paper's results: fly its four scenarios with the FLC (paper gains).
+
+    Prints one table (RMSE x/y/z/position, max tilt, settling time of the slowest axis for the
+    step, divergence) and writes, in DIR:
+
+    \b
+      <scenario>.png       a figure per scenario (the layout of Figs 5-15)
+      paper-metrics.csv    every metric of every scenario, one row per scenario
+      paper-metrics.json   the same, by scenario (SI units; *_deg keys in degrees)
+    """
+    from quad_env.plotting import plot_flight
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ctrl = resolve_controller("flc")
+    note_compiling()
+    results: dict[str, dict] = {}
+    columns = (SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+               TimeElapsedColumn())
+    with Progress(*columns, console=err_console, transient=True) as progress:
+        task = progress.add_task("flying", total=len(PAPER_RUN))
+        for scenario in PAPER_RUN:
+            progress.update(task, description=f"flying {scenario}")
+            log = fly(scenario, ctrl, params, dt)
+            progress.update(task, description=f"plotting {scenario}")
+            plot_flight(log, out_dir / f"{scenario}.png", title=f"{scenario}: FLC, paper gains (params {params}, dt {dt:g} s)")
+            results[scenario] = log.metrics
+            progress.advance(task)
+    console.print(scenarios_metrics_table(results, f"Paper scenarios: FLC (paper gains), params {params}, dt {dt:g} s"))
+    meta = {"controller": ctrl.name, "gains": ctrl.gains.name, "params": params, "dt": dt}
+    write_rows_csv(out_dir / "paper-metrics.csv", [{"scenario": s, **meta, **m} for s, m in results.items()])
+    write_json(out_dir / "paper-metrics.json", {**meta, "scenarios": results})
+    err_console.print(f"wrote {len(results)} figures, paper-metrics.csv and paper-metrics.json to {out_dir}/", highlight=False)
+
+
+if __name__ == "__main__":
+    main(prog_name="quadflc")
