@@ -7,6 +7,8 @@ psi'' = b3 U4 for the inner loops) and its PID places the three closed-loop pole
 (``(s + w)^3``): ``Kd = 3 w / b``, ``Kp = 3 w^2 / b``, ``Ki = w^3 / b``.  The bandwidths keep a
 time-scale separation of about five between the loops and stay below the rotor-lag corner
 (1/tau = 20 rad/s): position 1.2 rad/s, altitude 2 rad/s, attitude 7 rad/s, yaw 4 rad/s.
+Each loop's output is bounded by the paper FLC's output gain GU on that loop (the FLC's outputs
+are bounded by GU by construction), so both controllers have the same authority.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_env.cascade import LAW_PID, CascadeSpec
+from quad_env.cascade import LAW_PID, PAPER_FLC_GAINS, CascadeSpec
 from quad_env.params import QuadParams
 
 
@@ -73,7 +75,8 @@ class PIDCascade:
 
     def cascade_spec(self, params: QuadParams) -> CascadeSpec:
         return CascadeSpec(LAW_PID, self.gains(params), params.mass if self.mass is None else self.mass,
-                           params.gravity, 1.0, self.tilt_limit, self.integral_limit)
+                           params.gravity, 1.0, self.tilt_limit, self.integral_limit,
+                           output_limits=tuple(float(v) for v in PAPER_FLC_GAINS[:, 2]))
 
     def __repr__(self) -> str:
         return f"PIDCascade({self.bandwidths})"

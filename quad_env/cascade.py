@@ -46,7 +46,8 @@ RULES.setflags(write=False)
 
 # controller constants array (see CascadeSpec.constants)
 CC_MASS, CC_GRAVITY, CC_DT, CC_MF_SCALE, CC_TILT, CC_INTEGRAL, CC_THRUST_FLOOR = range(7)
-N_CC = 7
+CC_OUTPUT_LIMIT = 7  # six entries: the bound on each loop's output (LOOPS order)
+N_CC = 13
 #: memory per vehicle: previous desired roll and pitch, then six PID integrals
 MEM_SIZE = 8
 
@@ -93,7 +94,9 @@ def _law(law, row, e, de, gains, g, gu_scale, residual, mem, i, cc):
     lim = cc[CC_INTEGRAL]
     integ = min(max(mem[i, 2 + row] + e * cc[CC_DT], -lim), lim)
     mem[i, 2 + row] = integ
-    return gu_scale * (gains[g, row, 0] * e + gains[g, row, 1] * integ + gains[g, row, 2] * de) + residual
+    lim = cc[CC_OUTPUT_LIMIT + row]
+    u = gu_scale * (gains[g, row, 0] * e + gains[g, row, 1] * integ + gains[g, row, 2] * de)
+    return min(max(u, -lim), lim) + residual
 
 
 @_jit
@@ -195,7 +198,8 @@ class CascadeSpec:
     ``integral_limit`` bounds each PID integral (error x s); ``thrust_floor`` (a fraction of the
     hover thrust m g) floors the U1 that converts desired accelerations into Eq. 5's virtual
     inputs, so the inversion stays defined when the altitude loop asks for near-zero thrust
-    (0 is the literal reading; 0.5 the default, see README "Fidelity to the paper").
+    (0 is the literal reading; 0.5 the default, see README "Fidelity to the paper");
+    ``output_limits`` bounds each PID loop's output (the fuzzy law is bounded by GU already).
     """
 
     law: int
@@ -206,12 +210,15 @@ class CascadeSpec:
     tilt_limit: float = math.pi / 2
     integral_limit: float = math.inf
     thrust_floor: float = 0.5
+    output_limits: tuple[float, ...] = (math.inf,) * 6
 
     def __post_init__(self) -> None:
         g = np.asarray(self.gains, dtype=np.float64)
         if g.shape != (6, 3) or not np.all(np.isfinite(g)):
             raise ValueError(f"gains must be a finite array of shape (6, 3) (loops {LOOPS}), got shape {g.shape}")
         object.__setattr__(self, "gains", np.ascontiguousarray(g))
+        if len(self.output_limits) != 6 or any(not (v > 0) for v in self.output_limits):
+            raise ValueError(f"output_limits must be six numbers > 0 (loops {LOOPS}), got {self.output_limits!r}")
         if self.law not in (LAW_FLC, LAW_PID):
             raise ValueError(f"law must be LAW_FLC (0) or LAW_PID (1), got {self.law!r}")
 
@@ -221,4 +228,5 @@ class CascadeSpec:
         cc[CC_MASS], cc[CC_GRAVITY], cc[CC_DT] = self.mass, self.gravity, dt
         cc[CC_MF_SCALE], cc[CC_TILT], cc[CC_INTEGRAL] = self.membership_scale, self.tilt_limit, self.integral_limit
         cc[CC_THRUST_FLOOR] = self.thrust_floor
+        cc[CC_OUTPUT_LIMIT : CC_OUTPUT_LIMIT + 6] = self.output_limits
         return cc
