@@ -1,7 +1,11 @@
 """QuadFLC: the quadrotor of Medjghou, Slimane and Chafaa (Eq. 13) as a fast, tested core and a
 Gymnasium environment (``gym.make("QuadFLC-v0")``)."""
 
+from quad_env._numba_cache import keyed_cache_dir
 from quad_env.params import PhysicalParams, QuadParams
+
+with keyed_cache_dir():  # the compiled core, cached by a hash of its sources
+    from quad_env import cascade, core, dynamics  # noqa: F401
 from quad_env.scenarios import PAPER_SCENARIOS, ParamRandomization, Scenario, TaskDistribution, get_scenario
 from quad_env.simulate import FlightLog, compute_metrics, simulate
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from quad_env.dynamics import FASTMATH
+from quad_env.dynamics import FASTMATH, sincos
 
 LOOPS = ("z", "roll", "pitch", "yaw", "x", "y")
 LAW_FLC = 0
@@ -123,7 +123,7 @@ def cascade_law(law, f, prev_phi_d, prev_theta_d, first, gains, g, gu, res, mem,
     v_y = _law(law, 5, ey, evy, gains, g, gu[5], res[5], mem, i, cc)
     # altitude with gravity compensation; the tilt factor is floored at 0.1 (84 deg) so that it
     # stays finite when the vehicle is on its side
-    tilt = max(math.cos(phi) * math.cos(theta), 0.1)
+    tilt = max(sincos(phi)[1] * sincos(theta)[1], 0.1)
     u1 = m * (cc[CC_GRAVITY] + v_z) / tilt
     # the thrust that converts desired accelerations into Eq. 5's virtual inputs, floored so the
     # inversion stays defined when the altitude loop asks for (near) zero thrust
@@ -132,8 +132,10 @@ def cascade_law(law, f, prev_phi_d, prev_theta_d, first, gains, g, gu, res, mem,
     ux = m * v_x / u1s
     uy = m * v_y / u1s
     # Eq. 7, arcsin arguments clipped to [-1, 1]
-    phi_d = math.asin(min(max(ux * spd - uy * cpd, -1.0), 1.0))
-    theta_d = math.asin(min(max((ux * cpd + uy * spd) / max(math.cos(phi_d), 1e-9), -1.0), 1.0))
+    s_phi_d = min(max(ux * spd - uy * cpd, -1.0), 1.0)
+    phi_d = math.asin(s_phi_d)
+    c_phi_d = math.sqrt(1.0 - s_phi_d * s_phi_d)  # cos(asin(s)), >= 0
+    theta_d = math.asin(min(max((ux * cpd + uy * spd) / max(c_phi_d, 1e-9), -1.0), 1.0))
     lim = cc[CC_TILT]
     phi_d = min(max(phi_d, -lim), lim)
     theta_d = min(max(theta_d, -lim), lim)
@@ -154,12 +156,13 @@ def error_features(x, refs, i, j):
     """The cascade's inputs from a 12-state tuple and the reference ``refs[i, j]`` =
     ``[x_d, y_d, z_d, psi_d, dx_d, dy_d, dz_d, dpsi_d]`` (errors are X_d - X)."""
     psi_d = refs[i, j, 3]
+    spd, cpd = sincos(psi_d)
     return (
         refs[i, j, 0] - x[6], refs[i, j, 1] - x[8], refs[i, j, 2] - x[10],
         refs[i, j, 4] - x[7], refs[i, j, 5] - x[9], refs[i, j, 6] - x[11],
         wrap_angle(psi_d - x[4]), refs[i, j, 7] - x[5],
         x[0], x[2], x[1], x[3],
-        math.sin(psi_d), math.cos(psi_d),
+        spd, cpd,
     )  # fmt: skip
 
 

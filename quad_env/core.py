@@ -17,7 +17,7 @@ import numba as nb
 import numpy as np
 
 from quad_env.cascade import _ONES6, _ZEROS6, LAW_FLC, LAW_NONE, PAPER_FLC_GAINS, cascade_law, error_features
-from quad_env.dynamics import FASTMATH, load_applied, load_params, load_state, rk4_lag_step, store_state
+from quad_env.dynamics import FASTMATH, load_applied, load_params, load_state, rk4_lag_step, sincos, store_state
 from quad_env.params import QuadParams
 
 MODE_GAINS = 0
@@ -151,7 +151,7 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
     ``weights`` = (position, yaw, effort, smoothness, termination).  Writes observations
     (N, OBS_SIZE), rewards (N,) and their five terms (N, 5), termination codes (N,), and
     accumulates the episode metrics in ``acc`` (N, 7) = ISE x, y, z, psi, IAE position, effort,
-    max tilt (deg).  A non-finite state is rolled back to the last finite one (so observations
+    min cos(tilt) (start it at 1).  A non-finite state is rolled back to the last finite one (so observations
     stay finite)."""
     n_act = action.shape[1]
     dte = dt * n_sub
@@ -219,8 +219,8 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
         acc[i, 3] += obs[i, 6] * obs[i, 6] * dte
         acc[i, 4] += math.sqrt(e2) * dte
         acc[i, 5] += eff * dte
-        ct = min(max(math.cos(x[i, 0]) * math.cos(x[i, 2]), -1.0), 1.0)
-        acc[i, 6] = max(acc[i, 6], math.degrees(math.acos(ct)))
+        # max tilt: tracked as the smallest cos(tilt) = cos(phi) cos(theta), the angle at the end
+        acc[i, 6] = min(acc[i, 6], sincos(x[i, 0])[1] * sincos(x[i, 2])[1])
         for j in range(n_act):
             prev_action[i, j] = action[i, j]
 
@@ -238,9 +238,9 @@ def sine_sum_row(coefs, i, step, n_sub, dt, out):
                 amp = coefs[i, a, 2 + 3 * k]
                 if amp != 0.0:
                     w = coefs[i, a, 3 + 3 * k]
-                    ph = w * t + coefs[i, a, 4 + 3 * k]
-                    v += amp * math.sin(ph)
-                    r += amp * w * math.cos(ph)
+                    sn, cs = sincos(w * t + coefs[i, a, 4 + 3 * k])
+                    v += amp * sn
+                    r += amp * w * cs
             out[i, j, a] = v
             out[i, j, 4 + a] = r
 

@@ -52,7 +52,7 @@ class EnvBatch:
         self.prev_action = np.zeros((n, config.action_size))
         self.obs = np.zeros((n, OBS_SIZE))
         self.codes = np.zeros(n, dtype=np.int64)
-        self.acc = np.zeros((n, 7))  # ise x, y, z, psi; iae position; effort; max tilt (deg)
+        self.acc = np.zeros((n, 7))  # ise x, y, z, psi; iae position; effort; min cos(tilt)
         self.scenarios: list[Scenario | None] = [None] * n
         self.vehicle: list[QuadParams] = [config.params] * n
         self.cc = config.cascade.constants(config.dt)
@@ -123,6 +123,7 @@ class EnvBatch:
             self.n_steps[i] = min(self.n_steps[i], self.max_steps)
         self.prev_action[i] = 0.0
         self.acc[i] = 0.0
+        self.acc[i, 6] = math.cos(x0[0]) * math.cos(x0[2])
         self.codes[i] = CODE_OK
         self._fill_refs(np.array([i]))
         reset_memory(self.x, i, self.refs, self.gains, self.cc, self.mem)
@@ -189,7 +190,7 @@ class EnvBatch:
         return {
             "ise_x": a[:, 0], "ise_y": a[:, 1], "ise_z": a[:, 2], "ise_psi": a[:, 3], "ise_position": ise_pos,
             "iae_position": a[:, 4], "rmse_position": np.sqrt(ise_pos / np.maximum(duration, 1e-12)),
-            "effort": a[:, 5], "max_tilt_deg": a[:, 6], "duration": duration,
+            "effort": a[:, 5], "max_tilt_deg": np.degrees(np.arccos(np.clip(a[:, 6], -1.0, 1.0))), "duration": duration,
         }  # fmt: skip
 
 
