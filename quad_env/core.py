@@ -25,6 +25,9 @@ MODE_RESIDUAL = 1
 MODE_DIRECT = 2
 
 OBS_SIZE = 23
+#: Below this many vehicles the serial kernels are used: waking the thread pool costs more than
+#: it saves, and on a busy machine a woken thread can wait a whole scheduler slice.
+PARALLEL_MIN = 256
 #: Termination codes written by the env kernel.
 CODE_OK, CODE_TILT, CODE_POSITION, CODE_NONFINITE = 0, 1, 2, 3
 CODE_NAMES = {CODE_TILT: "tilt_limit", CODE_POSITION: "position_error_limit", CODE_NONFINITE: "non_finite_state"}
@@ -99,7 +102,37 @@ def observe(x, i, refs, j, mem, u_hover, u_scale, low, high, out):
         out[i, k] = min(max(out[i, k], low[k]), high[k])
 
 
-@nb.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
+@nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+def _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
+                 states, u_log, angle_log, diverged_at):
+    pi = load_params(p, i)
+    for c in range(16):
+        states[i, 0, c] = x[i, c]
+    diverged_at[i] = -1
+    if limit_code(x, i, refs, i, 0, limits) != CODE_OK:
+        diverged_at[i] = 0
+    for k in range(n_steps):
+        if diverged_at[i] >= 0:
+            for c in range(16):
+                states[i, k + 1, c] = np.nan
+            for c in range(4):
+                u_log[i, k, c] = np.nan
+            angle_log[i, k, 0] = np.nan
+            angle_log[i, k, 1] = np.nan
+            continue
+        uc, _ = advance(x, mem, i, k, k == 0, refs, k, pi, terms, law, gains, i, _ONES6, _ZEROS6,
+                        (0.0, 0.0, 0.0, 0.0), cc, dt, 1, u_hover, u_scale)
+        for c in range(4):
+            u_log[i, k, c] = uc[c]
+        angle_log[i, k, 0] = mem[i, 0]
+        angle_log[i, k, 1] = mem[i, 1]
+        for c in range(16):
+            states[i, k + 1, c] = x[i, c]
+        if limit_code(x, i, refs, i, k + 1, limits) != CODE_OK:
+            diverged_at[i] = k + 1
+
+
+@nb.njit(cache=True, parallel=True, fastmath=FASTMATH)
 def rollout_kernel(x0, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
                    states, u_log, angle_log, diverged_at):
     """Fly N vehicles for ``n_steps`` control steps of one substep each (simulate()).
@@ -107,39 +140,100 @@ def rollout_kernel(x0, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_ho
     ``refs`` (N, T+1, 8), ``gains`` (N, 6, 3).  Logs states (N, T+1, 16), commanded U (N, T, 4)
     and desired (phi_d, theta_d) (N, T, 2).  A vehicle that leaves ``limits`` stops; its
     remaining log rows are NaN and ``diverged_at`` holds the index of the first bad state (-1 if
-    it never diverged)."""
-    n = x0.shape[0]
+    it never diverged).  ``rollout_serial`` is the same on one thread (for small N)."""
     x = x0.copy()
-    mem = np.zeros((n, 8))
-    for i in nb.prange(n):
-        pi = load_params(p, i)
-        for c in range(16):
-            states[i, 0, c] = x[i, c]
-        diverged_at[i] = -1
-        if limit_code(x, i, refs, i, 0, limits) != CODE_OK:
-            diverged_at[i] = 0
-        for k in range(n_steps):
-            if diverged_at[i] >= 0:
-                for c in range(16):
-                    states[i, k + 1, c] = np.nan
-                for c in range(4):
-                    u_log[i, k, c] = np.nan
-                angle_log[i, k, 0] = np.nan
-                angle_log[i, k, 1] = np.nan
-                continue
-            uc, _ = advance(x, mem, i, k, k == 0, refs, k, pi, terms, law, gains, i, _ONES6, _ZEROS6,
-                            (0.0, 0.0, 0.0, 0.0), cc, dt, 1, u_hover, u_scale)
-            for c in range(4):
-                u_log[i, k, c] = uc[c]
-            angle_log[i, k, 0] = mem[i, 0]
-            angle_log[i, k, 1] = mem[i, 1]
-            for c in range(16):
-                states[i, k + 1, c] = x[i, c]
-            if limit_code(x, i, refs, i, k + 1, limits) != CODE_OK:
-                diverged_at[i] = k + 1
+    mem = np.zeros((x0.shape[0], 8))
+    for i in nb.prange(x0.shape[0]):
+        _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
+                     states, u_log, angle_log, diverged_at)
 
 
-@nb.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
+@nb.njit(cache=True, fastmath=FASTMATH)
+def rollout_serial(x0, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
+                   states, u_log, angle_log, diverged_at):
+    x = x0.copy()
+    mem = np.zeros((x0.shape[0], 8))
+    for i in range(x0.shape[0]):
+        _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
+                     states, u_log, angle_log, diverged_at)
+
+
+@nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+def _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
+                  n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+                  obs, reward, reward_terms, codes, acc):
+    n_act = action.shape[1]
+    dte = dt * n_sub
+    if not custom[i]:
+        sine_sum_row(coefs, i, step[i], n_sub, dt, refs)
+    first = step[i] == 0
+    x_prev = load_state(x, i)
+    u_prev = load_applied(x, i)
+    gu = _ONES6
+    res = _ZEROS6
+    ud = (0.0, 0.0, 0.0, 0.0)
+    law = LAW_FLC
+    if mode == MODE_GAINS:
+        r = log_gain_range
+        gu = (math.exp(action[i, 0] * r), math.exp(action[i, 1] * r), math.exp(action[i, 2] * r),
+              math.exp(action[i, 3] * r), math.exp(action[i, 4] * r), math.exp(action[i, 5] * r))
+    elif mode == MODE_RESIDUAL:
+        s = residual_scale
+        res = (action[i, 0] * s * base_gains[0, 0, 2], action[i, 1] * s * base_gains[0, 1, 2],
+               action[i, 2] * s * base_gains[0, 2, 2], action[i, 3] * s * base_gains[0, 3, 2],
+               action[i, 4] * s * base_gains[0, 4, 2], action[i, 5] * s * base_gains[0, 5, 2])
+    else:
+        law = LAW_NONE
+        ud = (u_hover[0] + action[i, 0] * u_scale[0], u_hover[1] + action[i, 1] * u_scale[1],
+              u_hover[2] + action[i, 2] * u_scale[2], u_hover[3] + action[i, 3] * u_scale[3])
+        # the base cascade's desired angles, kept for the observation (its memory)
+        f = error_features(x_prev, refs, i, 0)
+        out = cascade_law(LAW_FLC, f, mem[i, 0], mem[i, 1], first, base_gains, 0, _ONES6, _ZEROS6, mem, i, cc)
+        mem[i, 0] = out[4]
+        mem[i, 1] = out[5]
+    _, effort = advance(x, mem, i, step[i] * n_sub, first, refs, 0, load_params(p, i), terms, law, base_gains, 0,
+                        gu, res, ud, cc, dt, n_sub, u_hover, u_scale)
+    code = limit_code(x, i, refs, i, n_sub, limits)
+    if code == CODE_NONFINITE:
+        store_state(x, i, x_prev, u_prev)
+    codes[i] = code
+    observe(x, i, refs, n_sub, mem, u_hover, u_scale, obs_low, obs_high, obs)
+    # reward terms (see RewardWeights)
+    e2 = min(obs[i, 0] * obs[i, 0] + obs[i, 1] * obs[i, 1] + obs[i, 2] * obs[i, 2], limits[1] * limits[1])
+    eff = effort / n_sub
+    eff = min(eff, 1e6) if math.isfinite(eff) else 1e6
+    da = 0.0
+    for j in range(n_act):
+        d = action[i, j] - prev_action[i, j]
+        da += d * d
+    r_pos = -dte * weights[0] * e2
+    r_yaw = -dte * weights[1] * obs[i, 6] * obs[i, 6]
+    r_eff = -dte * weights[2] * eff
+    r_smooth = -dte * weights[3] * da
+    r_term = 0.0
+    if code != CODE_OK:
+        remaining = max(n_steps[i] - step[i] - 1, 0) * dte
+        r_term = -weights[4] * weights[0] * limits[1] * limits[1] * remaining
+    reward_terms[i, 0] = r_pos
+    reward_terms[i, 1] = r_yaw
+    reward_terms[i, 2] = r_eff
+    reward_terms[i, 3] = r_smooth
+    reward_terms[i, 4] = r_term
+    reward[i] = r_pos + r_yaw + r_eff + r_smooth + r_term
+    # episode metrics
+    acc[i, 0] += obs[i, 0] * obs[i, 0] * dte
+    acc[i, 1] += obs[i, 1] * obs[i, 1] * dte
+    acc[i, 2] += obs[i, 2] * obs[i, 2] * dte
+    acc[i, 3] += obs[i, 6] * obs[i, 6] * dte
+    acc[i, 4] += math.sqrt(e2) * dte
+    acc[i, 5] += eff * dte
+    # max tilt: tracked as the smallest cos(tilt) = cos(phi) cos(theta), the angle at the end
+    acc[i, 6] = min(acc[i, 6], sincos(x[i, 0])[1] * sincos(x[i, 2])[1])
+    for j in range(n_act):
+        prev_action[i, j] = action[i, j]
+
+
+@nb.njit(cache=True, parallel=True, fastmath=FASTMATH)
 def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
                     n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                     obs, reward, reward_terms, codes, acc):
@@ -153,76 +247,16 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
     accumulates the episode metrics in ``acc`` (N, 7) = ISE x, y, z, psi, IAE position, effort,
     min cos(tilt) (start it at 1).  A non-finite state is rolled back to the last finite one (so observations
     stay finite)."""
-    n_act = action.shape[1]
-    dte = dt * n_sub
     for i in nb.prange(x.shape[0]):
-        if not custom[i]:
-            sine_sum_row(coefs, i, step[i], n_sub, dt, refs)
-        first = step[i] == 0
-        x_prev = load_state(x, i)
-        u_prev = load_applied(x, i)
-        gu = _ONES6
-        res = _ZEROS6
-        ud = (0.0, 0.0, 0.0, 0.0)
-        law = LAW_FLC
-        if mode == MODE_GAINS:
-            r = log_gain_range
-            gu = (math.exp(action[i, 0] * r), math.exp(action[i, 1] * r), math.exp(action[i, 2] * r),
-                  math.exp(action[i, 3] * r), math.exp(action[i, 4] * r), math.exp(action[i, 5] * r))
-        elif mode == MODE_RESIDUAL:
-            s = residual_scale
-            res = (action[i, 0] * s * base_gains[0, 0, 2], action[i, 1] * s * base_gains[0, 1, 2],
-                   action[i, 2] * s * base_gains[0, 2, 2], action[i, 3] * s * base_gains[0, 3, 2],
-                   action[i, 4] * s * base_gains[0, 4, 2], action[i, 5] * s * base_gains[0, 5, 2])
-        else:
-            law = LAW_NONE
-            ud = (u_hover[0] + action[i, 0] * u_scale[0], u_hover[1] + action[i, 1] * u_scale[1],
-                  u_hover[2] + action[i, 2] * u_scale[2], u_hover[3] + action[i, 3] * u_scale[3])
-            # the base cascade's desired angles, kept for the observation (its memory)
-            f = error_features(x_prev, refs, i, 0)
-            out = cascade_law(LAW_FLC, f, mem[i, 0], mem[i, 1], first, base_gains, 0, _ONES6, _ZEROS6, mem, i, cc)
-            mem[i, 0] = out[4]
-            mem[i, 1] = out[5]
-        _, effort = advance(x, mem, i, step[i] * n_sub, first, refs, 0, load_params(p, i), terms, law, base_gains, 0,
-                            gu, res, ud, cc, dt, n_sub, u_hover, u_scale)
-        code = limit_code(x, i, refs, i, n_sub, limits)
-        if code == CODE_NONFINITE:
-            store_state(x, i, x_prev, u_prev)
-        codes[i] = code
-        observe(x, i, refs, n_sub, mem, u_hover, u_scale, obs_low, obs_high, obs)
-        # reward terms (see RewardWeights)
-        e2 = min(obs[i, 0] * obs[i, 0] + obs[i, 1] * obs[i, 1] + obs[i, 2] * obs[i, 2], limits[1] * limits[1])
-        eff = effort / n_sub
-        eff = min(eff, 1e6) if math.isfinite(eff) else 1e6
-        da = 0.0
-        for j in range(n_act):
-            d = action[i, j] - prev_action[i, j]
-            da += d * d
-        r_pos = -dte * weights[0] * e2
-        r_yaw = -dte * weights[1] * obs[i, 6] * obs[i, 6]
-        r_eff = -dte * weights[2] * eff
-        r_smooth = -dte * weights[3] * da
-        r_term = 0.0
-        if code != CODE_OK:
-            remaining = max(n_steps[i] - step[i] - 1, 0) * dte
-            r_term = -weights[4] * weights[0] * limits[1] * limits[1] * remaining
-        reward_terms[i, 0] = r_pos
-        reward_terms[i, 1] = r_yaw
-        reward_terms[i, 2] = r_eff
-        reward_terms[i, 3] = r_smooth
-        reward_terms[i, 4] = r_term
-        reward[i] = r_pos + r_yaw + r_eff + r_smooth + r_term
-        # episode metrics
-        acc[i, 0] += obs[i, 0] * obs[i, 0] * dte
-        acc[i, 1] += obs[i, 1] * obs[i, 1] * dte
-        acc[i, 2] += obs[i, 2] * obs[i, 2] * dte
-        acc[i, 3] += obs[i, 6] * obs[i, 6] * dte
-        acc[i, 4] += math.sqrt(e2) * dte
-        acc[i, 5] += eff * dte
-        # max tilt: tracked as the smallest cos(tilt) = cos(phi) cos(theta), the angle at the end
-        acc[i, 6] = min(acc[i, 6], sincos(x[i, 0])[1] * sincos(x[i, 2])[1])
-        for j in range(n_act):
-            prev_action[i, j] = action[i, j]
+        _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights, obs, reward, reward_terms, codes, acc)
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def env_step_serial(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
+                    n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+                    obs, reward, reward_terms, codes, acc):
+    for i in range(x.shape[0]):
+        _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights, obs, reward, reward_terms, codes, acc)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -245,10 +279,10 @@ def sine_sum_row(coefs, i, step, n_sub, dt, out):
             out[i, j, 4 + a] = r
 
 
-@nb.njit(cache=True, parallel=True, fastmath=FASTMATH)
+@nb.njit(cache=True, fastmath=FASTMATH)
 def sine_sum_refs(coefs, step, n_sub, dt, out):
-    """``sine_sum_row`` for every vehicle."""
-    for i in nb.prange(coefs.shape[0]):
+    """``sine_sum_row`` for every vehicle (serial: called at resets, for a few envs)."""
+    for i in range(coefs.shape[0]):
         sine_sum_row(coefs, i, step[i], n_sub, dt, out)
 
 

@@ -243,23 +243,34 @@ def store_state(x, i, xs, us):
         x[i, 12 + j] = us[j]
 
 
+@_jit
+def _rk4_one(i, x, u, t, h, p, terms, lag, out):
+    xs = load_state(x, i)
+    uc = (u[i, 0], u[i, 1], u[i, 2], u[i, 3])
+    pi = load_params(p, i)
+    if lag:
+        ua = load_applied(x, i)
+    else:
+        ua = uc
+        pi = ideal_actuators(pi)  # ideal actuators: U is applied as given
+    xn, un = rk4_lag_step(xs, ua, uc, t[i], h, pi, terms, i)
+    for j in range(12):
+        out[i, j] = xn[j]
+    if lag:
+        for j in range(4):
+            out[i, 12 + j] = un[j]
+
+
 @nb.njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _rk4_batch(x, u, t, h, p, terms, lag, out):
     for i in nb.prange(x.shape[0]):
-        xs = load_state(x, i)
-        uc = (u[i, 0], u[i, 1], u[i, 2], u[i, 3])
-        pi = load_params(p, i)
-        if lag:
-            ua = load_applied(x, i)
-        else:
-            ua = uc
-            pi = ideal_actuators(pi)  # ideal actuators: U is applied as given
-        xn, un = rk4_lag_step(xs, ua, uc, t[i], h, pi, terms, i)
-        for j in range(12):
-            out[i, j] = xn[j]
-        if lag:
-            for j in range(4):
-                out[i, 12 + j] = un[j]
+        _rk4_one(i, x, u, t, h, p, terms, lag, out)
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def _rk4_serial(x, u, t, h, p, terms, lag, out):
+    for i in range(x.shape[0]):
+        _rk4_one(i, x, u, t, h, p, terms, lag, out)
 
 
 def rk4_step(
@@ -296,7 +307,8 @@ def rk4_step(
     terms = np.repeat(stack_terms([resolve_disturbance(disturbance)]), n, axis=0)
     lag = x.shape[1] == LAG_STATE_SIZE
     out = np.empty_like(x)
-    _rk4_batch(np.ascontiguousarray(x), np.ascontiguousarray(u), tt, dt, p, terms, lag, out)
+    kernel = _rk4_batch if n >= 256 else _rk4_serial  # small batches: the thread pool costs more than it saves
+    kernel(np.ascontiguousarray(x), np.ascontiguousarray(u), tt, dt, p, terms, lag, out)
     return out[0] if single else out
 
 

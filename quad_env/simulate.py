@@ -23,9 +23,9 @@ import numpy as np
 
 from quad_env._validation import check_number
 from quad_env.cascade import CascadeSpec, error_features
-from quad_env.core import default_u_scale, rollout_kernel
+from quad_env.core import default_u_scale, rollout_serial
 from quad_env.disturbance import stack_terms
-from quad_env.dynamics import LAG_STATE_SIZE, _rk4_batch
+from quad_env.dynamics import LAG_STATE_SIZE, _rk4_serial
 from quad_env.params import QuadParams, resolve_params
 from quad_env.scenarios import Scenario, get_scenario
 from quad_env.trajectory import SineSum, reference_table
@@ -180,7 +180,7 @@ def simulate(
         u_log = np.empty((1, n, 4))
         ang = np.empty((1, n, 2))
         div = np.empty(1, dtype=np.int64)
-        rollout_kernel(x0[None], refs[None], qp.to_array()[None], terms, spec.law, spec.gains[None],
+        rollout_serial(x0[None], refs[None], qp.to_array()[None], terms, spec.law, spec.gains[None],
                        spec.constants(dt), dt, n, np.array(DEFAULT_DIVERGENCE_LIMITS), u_hover, u_scale,
                        states, u_log, ang, div)
         states, u_log, ang, div_k = states[0], u_log[0], ang[0], int(div[0])
@@ -221,7 +221,7 @@ def _python_loop(controller, x0, refs, qp, terms, dt, n):
     for k in range(n):
         u = np.asarray(controller.control(k * dt, x[0, :12].copy(), refs[k].copy()), dtype=np.float64).reshape(4)
         u_log[k] = u
-        _rk4_batch(x, u[None], np.array([k * dt]), dt, p, terms, True, out)
+        _rk4_serial(x, u[None], np.array([k * dt]), dt, p, terms, True, out)
         x[:] = out
         states[k + 1] = x[0]
         if limit_code(x, 0, refs[None], 0, k + 1, limits) != 0:

@@ -97,12 +97,12 @@ def dt_option(f: Callable) -> Callable:
 def core_needs_compiling() -> bool:
     """Whether the first flight will compile the numba core (no on-disk cache yet).  Best effort:
     numba exposes no public query, so an unexpected layout counts as "compiling"."""
-    from quad_env.core import rollout_kernel
+    from quad_env.core import rollout_serial
 
-    if rollout_kernel.signatures:
+    if rollout_serial.signatures:
         return False
     try:
-        return not Path(rollout_kernel._cache._cache_file._index_path).exists()
+        return not Path(rollout_serial._cache._cache_file._index_path).exists()
     except AttributeError:
         return True
 

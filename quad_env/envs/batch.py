@@ -14,7 +14,9 @@ from quad_env.core import (
     CODE_NAMES,
     CODE_OK,
     OBS_SIZE,
+    PARALLEL_MIN,
     env_step_kernel,
+    env_step_serial,
     observe,
     reset_memory,
     sine_sum_refs,
@@ -56,6 +58,7 @@ class EnvBatch:
         self.scenarios: list[Scenario | None] = [None] * n
         self.vehicle: list[QuadParams] = [config.params] * n
         self.cc = config.cascade.constants(config.dt)
+        self._kernel = env_step_kernel if n >= PARALLEL_MIN else env_step_serial
         self.log_gain_range = math.log(config.gain_range)
         self.u_hover = config.u_hover
         self.limits = config.limits
@@ -158,7 +161,7 @@ class EnvBatch:
         if bad:
             held = (self.x[bad_action].copy(), self.mem[bad_action].copy(), self.acc[bad_action].copy(),
                     self.prev_action[bad_action].copy())
-        env_step_kernel(self.x, self.mem, self.step_idx, self.n_steps, self.coefs, self.is_custom, self.refs, self.p,
+        self._kernel(self.x, self.mem, self.step_idx, self.n_steps, self.coefs, self.is_custom, self.refs, self.p,
                         self.terms, self.gains, action, self.prev_action, cfg.mode, self.cc, cfg.dt, cfg.decimation,
                         self.u_hover, cfg.u_scale, cfg.residual_scale, self.log_gain_range, self.limits, self.obs_low,
                         self.obs_high, self.weights, self.obs, self.reward, self.reward_terms, self.codes, self.acc)
