@@ -248,7 +248,9 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
     min cos(tilt) (start it at 1).  A non-finite state is rolled back to the last finite one (so observations
     stay finite)."""
     for i in nb.prange(x.shape[0]):
-        _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights, obs, reward, reward_terms, codes, acc)
+        _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
+                      n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+                      obs, reward, reward_terms, codes, acc)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -256,7 +258,9 @@ def env_step_serial(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
                     n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                     obs, reward, reward_terms, codes, acc):
     for i in range(x.shape[0]):
-        _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights, obs, reward, reward_terms, codes, acc)
+        _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
+                      n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+                      obs, reward, reward_terms, codes, acc)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)

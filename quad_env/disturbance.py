@@ -179,14 +179,17 @@ class RandomGusts(Disturbance):
             raise ValueError(f"RandomGusts width must be (low, high) with 0 < low <= high, got {self.width!r}")
         mask = _row_vector(self.rows, 1.0, "RandomGusts")
         rng = np.random.default_rng(int(self.seed))
-        terms = []
-        for _ in range(int(self.count)):
-            center = rng.uniform(self.t_min, self.t_max)
-            width = rng.uniform(*self.width)
-            direction = rng.normal(size=6) * mask
-            direction /= max(np.linalg.norm(direction), 1e-12)
-            terms.append(gaussian_term(direction * rng.uniform(0.0, self.amplitude), center, width))
-        object.__setattr__(self, "_terms", np.array(terms).reshape(-1, TERM_SIZE))
+        n = int(self.count)
+        u = rng.uniform(0.0, 1.0, (n, 3))  # centre, width, magnitude
+        direction = rng.normal(size=(n, 6)) * mask
+        direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-12)
+        terms = np.zeros((n, TERM_SIZE))
+        terms[:, 0] = KIND_GAUSSIAN
+        terms[:, 1], terms[:, 2] = -math.inf, math.inf
+        terms[:, 3] = self.t_min + (self.t_max - self.t_min) * u[:, 0]
+        terms[:, 4] = self.width[0] + (self.width[1] - self.width[0]) * u[:, 1]
+        terms[:, 5:] = direction * (self.amplitude * u[:, 2:3])
+        object.__setattr__(self, "_terms", terms)
 
     def terms(self) -> np.ndarray:
         return self._terms

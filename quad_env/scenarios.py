@@ -138,15 +138,20 @@ class TaskDistribution:
     def sample(self, rng: np.random.Generator) -> Scenario:
         traj = self.trajectories.sample(rng)
         ref0 = np.asarray(traj.reference(np.zeros(1)))[0]
+        # one draw for the initial offsets, one for the disturbance decisions
+        u = rng.uniform(-1.0, 1.0, 9)
         x0 = np.zeros(12)
-        x0[[6, 8, 10]] = ref0[:3] + rng.uniform(-self.position_offset, self.position_offset, 3)
-        x0[[7, 9, 11]] = rng.uniform(-self.velocity_offset, self.velocity_offset, 3)
-        x0[[0, 2]] = rng.uniform(-self.attitude_offset, self.attitude_offset, 2)
-        x0[4] = ref0[3] + rng.uniform(-self.yaw_offset, self.yaw_offset)
+        x0[[6, 8, 10]] = ref0[:3] + self.position_offset * u[0:3]
+        x0[[7, 9, 11]] = self.velocity_offset * u[3:6]
+        x0[[0, 2]] = self.attitude_offset * u[6:8]
+        x0[4] = ref0[3] + self.yaw_offset * u[8]
+        d = rng.uniform(0.0, 1.0, 5)
         dist: Disturbance = NoDisturbance()
-        if rng.uniform() < self.disturbance_probability:
-            dist = RandomGusts(seed=int(rng.integers(2**31)), count=int(rng.integers(self.gust_count[0], self.gust_count[1] + 1)),
-                               amplitude=self.gust_amplitude, t_min=0.0, t_max=self.duration)
-            if rng.uniform() < self.pulse_probability:
-                dist = dist + GaussianPulse(float(rng.uniform(*self.pulse_amplitude)), float(rng.uniform(0.2, 0.8) * self.duration), 1.0)
+        if d[0] < self.disturbance_probability:
+            lo, hi = self.gust_count
+            count = lo + min(int(d[2] * (hi - lo + 1)), hi - lo)
+            dist = RandomGusts(seed=int(d[1] * 2**31), count=count, amplitude=self.gust_amplitude, t_min=0.0, t_max=self.duration)
+            if d[3] < self.pulse_probability:
+                a_lo, a_hi = self.pulse_amplitude
+                dist = dist + GaussianPulse(a_lo + (a_hi - a_lo) * d[4], (0.2 + 0.6 * d[2]) * self.duration, 1.0)
         return Scenario(self.name, traj, x0, dist, self.duration)

@@ -99,8 +99,10 @@ def Setpoint(x: float, y: float, z: float, psi: float) -> SineSum:  # noqa: N802
     return SineSum(_Builder().const("x", x).const("y", y).const("z", z).const("psi", psi).c, "setpoint")
 
 
-def Helix(radius: float = 0.2, omega: float = 0.5, climb_rate: float = 1.0, psi: float = math.radians(60),
-          phase: float = math.pi / 2, y_phase_offset: float = 1.0, z0: float = 0.0) -> SineSum:  # noqa: N802
+def Helix(  # noqa: N802 - a constructor
+    radius: float = 0.2, omega: float = 0.5, climb_rate: float = 1.0, psi: float = math.radians(60),
+    phase: float = math.pi / 2, y_phase_offset: float = 1.0, z0: float = 0.0,
+) -> SineSum:
     """The paper's helix (scenario 2) with its defaults:
     ``x_d = 0.2 sin((t + pi)/2)``, ``y_d = 0.2 sin((t + pi)/2 + 1)``, ``z_d = t``, ``psi_d = 60 deg``.
     """
@@ -110,8 +112,10 @@ def Helix(radius: float = 0.2, omega: float = 0.5, climb_rate: float = 1.0, psi:
     return SineSum(b.const("z", z0, climb_rate).const("psi", psi).c, "helix")
 
 
-def Ellipse(x_amplitude: float = 1.0, y_amplitude: float = 3.0, z_amplitude: float = 3.0, z_center: float = 5.0,
-            period: float = 60.0, psi: float = math.radians(90), x_center: float = 0.0, y_center: float = 0.0) -> SineSum:  # noqa: N802
+def Ellipse(  # noqa: N802 - a constructor
+    x_amplitude: float = 1.0, y_amplitude: float = 3.0, z_amplitude: float = 3.0, z_center: float = 5.0,
+    period: float = 60.0, psi: float = math.radians(90), x_center: float = 0.0, y_center: float = 0.0,
+) -> SineSum:
     """The paper's large ellipse (scenario 3) with its defaults, w = pi/30:
     ``x_d = -sin(w t + pi/2)``, ``y_d = -3 sin(w t + pi)``, ``z_d = 5 - 3 sin(w t + pi/2)``,
     ``psi_d = 90 deg``.  Amplitudes scale each axis; ``period`` is 2 pi / w.
@@ -124,8 +128,10 @@ def Ellipse(x_amplitude: float = 1.0, y_amplitude: float = 3.0, z_amplitude: flo
     return SineSum(b.c, "ellipse")
 
 
-def FigureEight(x_amplitude: float = 1.5, y_amplitude: float = 1.0, z: float = 2.0, period: float = 12.0,
-                psi: float = 0.0, x_center: float = 0.0, y_center: float = 0.0, phase: float = 0.0) -> SineSum:  # noqa: N802
+def FigureEight(  # noqa: N802 - a constructor
+    x_amplitude: float = 1.5, y_amplitude: float = 1.0, z: float = 2.0, period: float = 12.0,
+    psi: float = 0.0, x_center: float = 0.0, y_center: float = 0.0, phase: float = 0.0,
+) -> SineSum:
     """A horizontal figure-eight (lemniscate of Gerono): ``x = X sin(w t)``, ``y = Y sin(2 w t)``."""
     check_number("FigureEight period", period, low=0.0, low_open=True)
     w = 2 * math.pi / period
@@ -135,9 +141,10 @@ def FigureEight(x_amplitude: float = 1.5, y_amplitude: float = 1.0, z: float = 2
 
 
 # families -----------------------------------------------------------------------------------
-def _uniform(rng: np.random.Generator, bounds: Sequence[float]) -> float:
-    lo, hi = bounds
-    return float(rng.uniform(lo, hi))
+def _draw(rng: np.random.Generator, *bounds: Sequence[float]) -> list[float]:
+    """One uniform draw in each (low, high) range, in a single generator call."""
+    lo, hi = np.array(bounds, dtype=np.float64).T
+    return rng.uniform(lo, hi).tolist()
 
 
 def _check_range(name: str, bounds: Sequence[float]) -> tuple[float, float]:
@@ -160,7 +167,8 @@ class RandomSetpoints:
             _check_range(f"RandomSetpoints {name}", getattr(self, name))
 
     def sample(self, rng: np.random.Generator) -> SineSum:
-        return Setpoint(_uniform(rng, self.x), _uniform(rng, self.y), _uniform(rng, self.z), _uniform(rng, self.psi))
+        x, y, z, psi = _draw(rng, self.x, self.y, self.z, self.psi)
+        return Setpoint(x, y, z, psi)
 
 
 @dataclass(frozen=True)
@@ -178,9 +186,8 @@ class RandomHelices:
             _check_range(f"RandomHelices {name}", getattr(self, name))
 
     def sample(self, rng: np.random.Generator) -> SineSum:
-        radius, omega = _uniform(rng, self.radius), _uniform(rng, self.omega)
-        climb, z0, psi = _uniform(rng, self.climb_rate), _uniform(rng, self.z0), _uniform(rng, self.psi)
-        phase = float(rng.uniform(0, 2 * math.pi))
+        radius, omega, climb, z0, psi, phase = _draw(rng, self.radius, self.omega, self.climb_rate, self.z0, self.psi,
+                                                     (0.0, 2 * math.pi))
         return Helix(radius, omega, climb, psi, phase=phase, y_phase_offset=math.pi / 2, z0=z0)
 
 
@@ -202,8 +209,8 @@ class RandomEllipses:
             raise ValueError(f"RandomEllipses period must be > 0, got {self.period!r}")
 
     def sample(self, rng: np.random.Generator) -> SineSum:
-        ax, ay, az = _uniform(rng, self.x_amplitude), _uniform(rng, self.y_amplitude), _uniform(rng, self.z_amplitude)
-        zc, period, psi = _uniform(rng, self.z_center), _uniform(rng, self.period), _uniform(rng, self.psi)
+        ax, ay, az, zc, period, psi = _draw(rng, self.x_amplitude, self.y_amplitude, self.z_amplitude, self.z_center,
+                                            self.period, self.psi)
         # centred so that the reference starts near the origin's column (x_d(0) = -ax + ax = 0)
         return Ellipse(ax, ay, az, zc + az, period, psi, x_center=ax)
 
@@ -225,8 +232,7 @@ class RandomFigureEights:
             raise ValueError(f"RandomFigureEights period must be > 0, got {self.period!r}")
 
     def sample(self, rng: np.random.Generator) -> SineSum:
-        return FigureEight(_uniform(rng, self.x_amplitude), _uniform(rng, self.y_amplitude), _uniform(rng, self.z),
-                           _uniform(rng, self.period), _uniform(rng, self.psi))
+        return FigureEight(*_draw(rng, self.x_amplitude, self.y_amplitude, self.z, self.period, self.psi))
 
 
 @dataclass(frozen=True)
@@ -251,8 +257,8 @@ class Mixture:
         if self.weights is None:
             i = int(rng.integers(len(self.families)))
         else:
-            w = np.asarray(self.weights, dtype=np.float64)
-            i = int(rng.choice(len(self.families), p=w / w.sum()))
+            w = np.cumsum(np.asarray(self.weights, dtype=np.float64))
+            i = min(int(np.searchsorted(w, rng.uniform() * w[-1], side="right")), len(self.families) - 1)
         return self.families[i].sample(rng)
 
 

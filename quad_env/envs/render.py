@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+
 def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
     """The body-to-earth rotation R of Eq. 1 (Z-Y-X Euler angles)."""
     cf, sf = np.cos(phi), np.sin(phi)
