@@ -122,7 +122,13 @@ def compute_metrics(log: FlightLog, t_start: float = 0.0, setpoint: bool | None 
             band = max(0.02 * abs(step), 0.02 if i < 3 else math.radians(1.0))
             err = log.errors[:, i]
             outside = np.nonzero(~(np.abs(err) <= band))[0]
-            m[f"settling_time_{axis}"] = float(log.t[outside[-1] + 1]) if len(outside) and outside[-1] + 1 < len(log.t) else (0.0 if not len(outside) else math.nan)
+            if not len(outside):
+                settle = 0.0
+            elif outside[-1] + 1 < len(log.t):
+                settle = float(log.t[outside[-1] + 1])  # from then on inside the band
+            else:
+                settle = math.nan  # still outside at the end
+            m[f"settling_time_{axis}"] = settle
             y = log.state[valid][:, [6, 8, 10, 4][i]]
             over = (y - target[i]) * np.sign(step) if step != 0 else np.abs(y - target[i])
             m[f"overshoot_{axis}"] = float(max(0.0, over.max()) / abs(step) * 100.0) if step != 0 else math.nan

@@ -103,7 +103,7 @@ class QuadFLCEnv(gym.Env):
 
     | name | type | default | meaning |
     |------|------|---------|---------|
-    | ``scenario`` | str, Scenario or TaskDistribution | ``"random"`` | a paper scenario name (``"paper-step"``, ``"paper-helix"``, ``"paper-ellipse"``, ``"paper-ellipse-disturbed"``), the random task, or your own |
+    | ``scenario`` | str, Scenario or TaskDistribution | ``"random"`` | a paper scenario name (see ``quadflc scenarios``), the random task, or your own |
     | ``control`` | str | ``"gains"`` | ``"gains"``, ``"residual"`` or ``"direct"`` |
     | ``params`` | str or QuadParams | ``"paper"`` | the vehicle: ``"paper"``, ``"consistent"`` or a QuadParams |
     | ``param_randomization`` | ParamRandomization or None | None | domain randomisation of mass, inertia and drag at each reset |
