@@ -90,8 +90,10 @@ def _controller_help() -> str:
                    "desired angles).")
 @click.option("--json", "json_path", type=_FILE, default=None, metavar="FILE",
               help="Write the metrics as JSON (SI units, angles in rad; *_deg keys in degrees; NaN as null).")
+@click.option("--gif", "gif_path", type=_FILE, default=None, metavar="FILE",
+              help="Write an animated GIF of the flight (the env's 3D view, about 120 frames).")
 def fly_command(scenario: str, controller: str, gains: str | None, params: str, dt: float, plot: Path | None,
-                csv_path: Path | None, json_path: Path | None) -> None:
+                csv_path: Path | None, json_path: Path | None, gif_path: Path | None) -> None:
     """Fly one SCENARIO (see `quadflc scenarios`) and print its tracking metrics.
 
     RMSE per axis and of the position, maximum tilt, control effort, and for a set-point the
@@ -116,6 +118,12 @@ def fly_command(scenario: str, controller: str, gains: str | None, params: str, 
 
         plot_flight(log, plot, title=f"{scenario}: {log.controller} (params {params}, dt {dt:g} s)")
         err_console.print(f"figure written to {plot}", highlight=False)
+    if gif_path is not None:
+        from quadflc.gif import write_gif
+
+        with err_console.status(f"drawing the animation of {scenario}..."):
+            n = write_gif(ctrl, scenario, params, dt, gif_path)
+        err_console.print(f"animation ({n} frames) written to {gif_path}", highlight=False)
 
 
 @main.command("paper", short_help="Fly the four paper scenarios with the FLC; table, figures.")
@@ -156,6 +164,11 @@ def paper_command(out_dir: Path, params: str, dt: float) -> None:
     write_rows_csv(out_dir / "paper-metrics.csv", [{"scenario": s, **meta, **m} for s, m in results.items()])
     write_json(out_dir / "paper-metrics.json", {**meta, "scenarios": results})
     err_console.print(f"wrote {len(results)} figures, paper-metrics.csv and paper-metrics.json to {out_dir}/", highlight=False)
+
+
+from quadflc.bench_cmd import bench_command  # noqa: E402
+
+main.add_command(bench_command)
 
 
 if __name__ == "__main__":
