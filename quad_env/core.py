@@ -72,9 +72,11 @@ def advance(x, mem, i, n0, first, refs, r0, p, terms, law, gains, g, gu, res, ud
 def limit_code(x, i, refs, r, j, limits):
     """Termination code of state row i against reference ``refs[r, j]`` and
     ``limits = (max_tilt_rad, max_position_error_m)``."""
+    total = 0.0
     for k in range(x.shape[1]):
-        if not math.isfinite(x[i, k]):
-            return CODE_NONFINITE
+        total += x[i, k]
+    if not math.isfinite(total):  # any NaN or inf (or a state so large its sum overflows)
+        return CODE_NONFINITE
     if abs(x[i, 0]) > limits[0] or abs(x[i, 2]) > limits[0]:
         return CODE_TILT
     ex, ey, ez = refs[r, j, 0] - x[i, 6], refs[r, j, 1] - x[i, 8], refs[r, j, 2] - x[i, 10]

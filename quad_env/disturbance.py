@@ -27,6 +27,8 @@ TERM_SIZE = 11
 KIND_GAUSSIAN = 0.0  # amplitude * exp(-(t - center)^2 / (2 width^2)) for t_start <= t < t_end
 KIND_BOX = 1.0  # amplitude for t_start <= t < t_end
 KIND_NONE = -1.0  # padding
+#: a Gaussian term counts within this many widths of its centre (beyond, its relative size is < 2e-14)
+PULSE_CUTOFF = 8.0
 
 
 def _row_vector(rows: Sequence[str], amplitude: float | Sequence[float], argument: str) -> np.ndarray:
@@ -94,6 +96,7 @@ def evaluate_terms(terms: np.ndarray, t: np.ndarray) -> np.ndarray:
         kind, start, end, center, width = term[:5]
         inside = (t >= start) & (t < end)
         if kind == KIND_GAUSSIAN:
+            inside = inside & (np.abs(t - center) <= PULSE_CUTOFF * width)
             shape = np.exp(-((t - center) ** 2) / (2.0 * width * width)) * inside
         elif kind == KIND_BOX:
             shape = inside.astype(np.float64)

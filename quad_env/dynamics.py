@@ -19,7 +19,7 @@ import math
 import numba as nb
 import numpy as np
 
-from quad_env.disturbance import Disturbance, resolve_disturbance, stack_terms
+from quad_env.disturbance import PULSE_CUTOFF, Disturbance, resolve_disturbance, stack_terms
 from quad_env.params import QuadParams
 
 # indices into QuadParams.to_array()
@@ -66,6 +66,8 @@ def sincos(x):
     return -cs, sn
 
 
+
+
 @_jit
 def disturbance_at(terms, i, t):
     """The six acceleration terms of vehicle i's term table (see quad_env.disturbance) at time t."""
@@ -77,6 +79,8 @@ def disturbance_at(terms, i, t):
         if kind == 0.0:
             dt = t - terms[i, j, 3]
             w = terms[i, j, 4]
+            if abs(dt) > PULSE_CUTOFF * w:
+                continue
             s = math.exp(-(dt * dt) / (2.0 * w * w))
         else:
             s = 1.0

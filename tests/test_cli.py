@@ -121,14 +121,37 @@ def test_fly_bad_option_is_a_one_line_usage_error(args, named):
     assert named in error_line(result)
 
 
-@pytest.mark.parametrize("command", [[], ["scenarios"], ["fly"], ["paper"]])
+@pytest.mark.parametrize("command", [[], ["scenarios"], ["fly"], ["paper"], ["bench"]])
 def test_help(command):
     result = run_cli(*command, "--help")
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("Usage: quadflc")
     if not command:
-        for sub in ("scenarios", "fly", "paper"):
+        for sub in ("scenarios", "fly", "paper", "bench"):
             assert f"  {sub} " in result.stdout
+
+
+@pytest.mark.slow
+def test_fly_gif_is_an_animation(tmp_path):
+    from PIL import Image
+
+    gif = tmp_path / "flight.gif"
+    result = run_cli("fly", "paper-step", "--gif", str(gif))
+    assert result.returncode == 0, result.stderr
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames > 50
+        assert im.size == (640, 480)
+
+
+@pytest.mark.slow
+def test_bench_quick_prints_both_tables():
+    result = run_cli("bench", "--quick")
+    assert result.returncode in (0, 1), result.stderr  # 1: a requirement not met on this machine right now
+    out = result.stdout
+    assert "## Core speed" in out and "## Env throughput" in out
+    assert "env_step_kernel (FLC + RK4), N = 4096" in out
+    assert "single env, gym.make, random actions" in out and "CartPole-v1" in out
+    assert "Traceback" not in result.stderr
 
 
 @pytest.mark.slow
