@@ -171,5 +171,11 @@ from quadflc.bench_cmd import bench_command  # noqa: E402
 main.add_command(bench_command)
 
 
+from quadflc.compare import compare_command  # noqa: E402 - commands register after the group is defined
+from quadflc.train import train_command  # noqa: E402
+
+main.add_command(train_command)
+main.add_command(compare_command)
+
 if __name__ == "__main__":
     main(prog_name="quadflc")

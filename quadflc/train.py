@@ -1,0 +1,62 @@
+"""``quadflc train MODE``: train PPO on QuadFLC-v0 (see :mod:`train.ppo`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from quadflc.common import err_console
+
+MODES = ("gains", "residual", "direct")
+
+
+@click.command("train", short_help="Train PPO (gains, residual or direct mode); checkpoints, resume.")
+@click.argument("mode", type=click.Choice(MODES), required=False)
+@click.option("--timesteps", type=click.IntRange(1), default=None, help="Env-step budget (default: train/hyperparams/ppo.yml).")
+@click.option("--num-envs", type=click.IntRange(1), default=None, help="Envs stepped together (default: the hyperparameter file).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of PPO and of the training envs.")
+@click.option("--run-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Directory of the run (default runs/ppo-MODE-sSEED).")
+@click.option("--resume", "resume_dir", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
+              metavar="RUN_DIR", help="Continue RUN_DIR from its latest checkpoint (same total budget); MODE is read from it.")
+@click.option("--eval-freq", type=click.IntRange(0), default=50_000, show_default=True, help="Held-out evaluation every N env steps.")
+@click.option("--eval-episodes", type=click.IntRange(0), default=32, show_default=True)
+@click.option("--checkpoint-freq", type=click.IntRange(0), default=100_000, show_default=True, help="Checkpoint every N env steps.")
+@click.option("--env-kwargs", default="{}", metavar="JSON", help="QuadFLC-v0 kwargs overriding the hyperparameter file (JSON).")
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
+def train_command(mode: str | None, timesteps: int | None, num_envs: int | None, seed: int, run_dir: Path | None,
+                  resume_dir: Path | None, eval_freq: int, eval_episodes: int, checkpoint_freq: int, env_kwargs: str,
+                  no_progress: bool) -> None:
+    """Train SB3 PPO in MODE: 'gains' (PPO schedules the FLC's output gains), 'residual' (PPO
+    corrects the FLC's outputs) or 'direct' (PPO outputs U1..U4).
+
+    The run directory gets the config, hyperparameters, seed, versions and this command line,
+    atomic checkpoints, TensorBoard logs (tb/), evaluations.csv, and model.zip + model.json.
+    Ctrl-C saves model.zip before exiting; --resume RUN_DIR continues from the latest checkpoint.
+    """
+    from train.config import TrainConfig
+    from train.ppo import resume, train
+
+    try:
+        if resume_dir is not None:
+            path = resume(resume_dir)
+        else:
+            if mode is None:
+                raise click.UsageError("give a MODE (gains, residual, direct) or --resume RUN_DIR")
+            try:
+                overrides = json.loads(env_kwargs)
+            except json.JSONDecodeError as exc:
+                raise click.BadParameter(f"not JSON: {exc}", param_hint="'--env-kwargs'") from exc
+            config = TrainConfig(mode=mode, total_timesteps=timesteps, num_envs=num_envs, seed=seed,
+                                 run_dir=run_dir or Path(f"runs/ppo-{mode}-s{seed}"), eval_freq=eval_freq,
+                                 eval_episodes=eval_episodes, checkpoint_freq=checkpoint_freq, env_kwargs=overrides,
+                                 progress_bar=not no_progress)
+            path = train(config)
+    except KeyboardInterrupt:
+        err_console.print("interrupted: the model so far is saved as model.zip in the run directory", highlight=False)
+        raise SystemExit(130) from None
+    except (FileExistsError, FileNotFoundError) as exc:
+        raise click.UsageError(str(exc)) from exc
+    click.echo(str(path))

@@ -1,0 +1,184 @@
+"""Training, checkpoints, evaluation and the shipped models (train/)."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from baselines.fuzzy import FLCCascade
+from quad_env.envs.env import QuadFLCEnv
+from quad_env.scenarios import ParamRandomization
+from quad_env.simulate import simulate
+from train import models as models_mod
+from train import ppo as ppo_mod
+from train.config import TrainConfig
+from train.evaluate import Contender, Episode, episode_set, evaluate
+from train.models import load_model, shipped_model
+from train.ppo import ZeroPolicy, latest_checkpoint, resume, train
+
+TINY_PPO = {"n_steps": 32, "batch_size": 64, "n_epochs": 2}
+
+
+def tiny_config(tmp_path, mode="gains", name="run", total=512, checkpoint_freq=128, eval_freq=256):
+    return TrainConfig(mode=mode, total_timesteps=total, num_envs=4, seed=3, eval_episodes=2, eval_freq=eval_freq,
+                       checkpoint_freq=checkpoint_freq, run_dir=tmp_path / name, ppo_kwargs=TINY_PPO,
+                       progress_bar=False, tensorboard=False)
+
+
+def params_of(model_path):
+    return {k: v.clone() for k, v in load_model(model_path).model.policy.state_dict().items()}
+
+
+def assert_same_params(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["gains", "residual", "direct"])
+def test_training_smoke_run_saves_a_model_that_flies(tmp_path, mode):
+    path = train(tiny_config(tmp_path, mode, total=256))
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["mode"] == mode and meta["num_timesteps"] == 256 and meta["observation_size"] == 23
+    run = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert run["seed"] == 3 and run["sessions"][0]["versions"]["stable_baselines3"]
+    assert (tmp_path / "run" / "hyperparams.yml").exists() and (tmp_path / "run" / "evaluations.csv").exists()
+    policy = load_model(path, mode=mode)
+    env = QuadFLCEnv(control=mode, decimation=2)
+    obs, _ = env.reset(seed=0)
+    for _ in range(20):
+        action, _ = policy.predict(obs)
+        obs, *_ = env.step(action)
+    assert np.isfinite(obs).all()
+
+
+def test_resume_after_a_crash_inside_a_checkpoint_save_matches_the_uninterrupted_run(tmp_path, monkeypatch):
+    reference = params_of(train(tiny_config(tmp_path, name="uninterrupted")))
+
+    # the second checkpoint save is interrupted (Ctrl-C) after its temporary file is written, before os.replace
+    real_replace = models_mod.os.replace
+    calls = {"n": 0}
+
+    def interrupted_replace(src, dst):
+        if str(dst).endswith(".pkl"):
+            calls["n"] += 1
+            if calls["n"] == 2:
+                raise KeyboardInterrupt
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(models_mod.os, "replace", interrupted_replace)
+    config = tiny_config(tmp_path, name="interrupted")
+    with pytest.raises(KeyboardInterrupt):
+        train(config)
+    monkeypatch.setattr(models_mod.os, "replace", real_replace)
+
+    ckpt_dir = config.run_dir / "checkpoints"
+    assert [p.name for p in ckpt_dir.iterdir()] == ["ckpt_000000000128.pkl"]  # no torn or temporary file left
+    interrupted = json.loads((config.run_dir / "model.json").read_text())
+    assert interrupted["interrupted"] and interrupted["num_timesteps"] == 256  # Ctrl-C saved a usable model
+    load_model(config.run_dir / "model.zip", mode="gains")
+
+    resumed = resume(config.run_dir)
+    assert json.loads(resumed.with_suffix(".json").read_text())["num_timesteps"] == 512
+    assert_same_params(params_of(resumed), reference)
+
+
+def test_latest_checkpoint_ignores_temporary_files(tmp_path):
+    d = tmp_path / "checkpoints"
+    d.mkdir()
+    (d / "ckpt_000000000128.pkl").write_bytes(b"x")
+    (d / ".ckpt_000000000256.pkl.abc.tmp").write_bytes(b"torn")
+    assert latest_checkpoint(tmp_path).name == "ckpt_000000000128.pkl"
+
+
+@pytest.mark.parametrize("decimation", [1, 2])
+def test_evaluation_scores_the_flc_as_documented(decimation):
+    """The FLC (zero action in a gains env) on the paper step: ISE, RMSE and max tilt computed by
+    hand from simulate()'s flight sampled every decimation steps."""
+    [result] = evaluate(Contender("flc", {"control": "gains"}, lambda env: ZeroPolicy()), [Episode("paper-step", 0)],
+                        {"decimation": decimation})
+    log = simulate("paper-step", FLCCascade(), dt=0.01)
+    e = log.errors[decimation::decimation, :3]
+    ise = float(np.sum(e**2) * 0.01 * decimation)
+    state = log.state[decimation::decimation]
+    tilt = np.degrees(np.arccos(np.cos(state[:, 0]) * np.cos(state[:, 2]))).max()
+    assert not result.failed
+    assert result.metrics["ise_position"] == pytest.approx(ise, rel=1e-9)
+    assert result.metrics["rmse_position"] == pytest.approx(math.sqrt(ise / 20.0), rel=1e-9)
+    assert result.metrics["max_tilt_deg"] == pytest.approx(tilt, rel=1e-9)
+    assert result.metrics["duration"] == pytest.approx(20.0)
+
+
+def test_episodes_are_identical_across_control_modes():
+    """A seed fixes the task and the vehicle whatever the control mode, so contenders share episodes."""
+    pr = ParamRandomization()
+    envs = [QuadFLCEnv(control=m, decimation=2, param_randomization=pr) for m in ("gains", "residual", "direct")]
+    starts = [env.reset(seed=1_000_007) for env in envs]
+    for env, (obs, _) in zip(envs[1:], starts[1:]):
+        np.testing.assert_array_equal(env.state, envs[0].state)
+        np.testing.assert_array_equal(obs[:14], starts[0][0][:14])
+        assert env.vehicle == envs[0].vehicle
+
+
+def test_evaluation_results_do_not_depend_on_batching():
+    eps = episode_set("random", 3, 1_000_000, param_randomization=ParamRandomization())
+    c = Contender("flc", {"control": "gains"}, lambda env: ZeroPolicy())
+    together = evaluate(c, eps, {"decimation": 2})
+    alone = [evaluate(c, [ep], {"decimation": 2})[0] for ep in eps]
+    for a, b in zip(together, alone):
+        assert a.metrics == b.metrics and a.failed == b.failed
+
+
+@pytest.mark.parametrize("mode", ["gains", "residual", "direct"])
+def test_shipped_model_runs_in_its_env(mode):
+    path = shipped_model(mode)
+    if not path.exists():
+        pytest.skip(f"{path.name} not shipped")
+    policy = load_model(path, mode=mode)
+    [result] = evaluate(Contender(policy.name, {"control": mode}, lambda env: policy), [Episode("random", 1_000_000)],
+                        {k: policy.env_kwargs[k] for k in ("decimation",)})
+    assert np.isfinite(result.metrics["ise_position"])
+
+
+def test_loading_a_model_for_the_wrong_mode_or_layout_fails_clearly(tmp_path):
+    path = shipped_model("gains")
+    if not path.exists():
+        pytest.skip("ppo_gains.zip not shipped")
+    with pytest.raises(ValueError, match="'gains'-mode model; it cannot drive a 'direct'-mode env"):
+        load_model(path, mode="direct")
+    copy = tmp_path / "m.zip"
+    shutil.copy(path, copy)
+    meta = json.loads(path.with_suffix(".json").read_text())
+    meta["observation_size"] = 20
+    copy.with_suffix(".json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="observations of size 20"):
+        load_model(copy)
+    copy.with_suffix(".json").unlink()
+    with pytest.raises(FileNotFoundError, match="no metadata file"):
+        load_model(copy)
+
+
+def test_config_rejects_unknown_mode_and_keys(tmp_path):
+    with pytest.raises(ValueError, match="mode must be one of"):
+        TrainConfig(mode="gain")
+    with pytest.raises(FileExistsError, match="already holds a run"):
+        cfg = tiny_config(tmp_path)
+        cfg.run_dir.mkdir()
+        (cfg.run_dir / "config.json").write_text("{}")
+        ppo_mod.train(cfg)
+
+
+@pytest.mark.slow
+def test_compare_tiny_budget(tmp_path):
+    from train.compare import run_comparison
+
+    table, rows = run_comparison(tmp_path, n_random=2, figures=False, paper=False)
+    assert "flc-paper" in table and (tmp_path / "comparison.csv").exists() and (tmp_path / "episodes.csv").exists()
+    names = {r["contender"] for r in rows}
+    assert {"flc-paper", "pid"} <= names
