@@ -24,8 +24,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from baselines.fuzzy import gain_sets
 from baselines.policies import PIDPolicy
 from quad_env.scenarios import PAPER_SCENARIOS, ParamRandomization

@@ -171,7 +171,7 @@ def save_checkpoint(run_dir: Path, model: PPO, callback_state: dict[str, Any]) -
         "vec_normalize_returns": vecnorm.returns.copy() if vecnorm is not None else None,
         # SB3's zip does not keep these; without them learn() would reset the envs
         "last_obs": {k: getattr(model, k, None) for k in ("_last_obs", "_last_episode_starts", "_last_original_obs")},
-        "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "random": random.getstate()},
+        "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "random": random.getstate()},  # noqa: NPY002 - SB3 shuffles with the legacy global generator
         "callback": callback_state,
     }
     path = Path(run_dir) / CHECKPOINT_DIR / f"ckpt_{model.num_timesteps:012d}.pkl"
@@ -198,7 +198,7 @@ def load_checkpoint(path: Path, device: str = "cpu") -> tuple[PPO, dict[str, Any
         setattr(model, key, value)
     # PPO.load re-seeds the generators with the run's seed; put back the states of the checkpoint
     torch.set_rng_state(payload["rng"]["torch"])
-    np.random.set_state(payload["rng"]["numpy"])
+    np.random.set_state(payload["rng"]["numpy"])  # noqa: NPY002
     random.setstate(payload["rng"]["random"])
     return model, payload["callback"]
 
