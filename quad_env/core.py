@@ -16,7 +16,7 @@ import math
 import numba as nb
 import numpy as np
 
-from quad_env.cascade import _ONES6, _ZEROS6, LAW_FLC, LAW_NONE, PAPER_FLC_GAINS, cascade_law, error_features
+from quad_env.cascade import _ONES6, _ZEROS6, LAW_FLC, LAW_NONE, PAPER_FLC_GAINS, cascade_law, error_features, wrap_angle
 from quad_env.dynamics import FASTMATH, load_applied, load_params, load_state, rk4_lag_step, sincos, store_state
 from quad_env.params import QuadParams
 
@@ -41,16 +41,24 @@ def default_u_scale() -> np.ndarray:
 
 
 @nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
-def advance(x, mem, i, n0, first, refs, r0, p, terms, law, gains, g, gu, res, ud, cc, dt, n_sub, u_hover, u_scale):
+def advance(x, mem, i, n0, first, refs, r0, p, terms, law, gains, g, gu, res, ud, cc, dt, n_sub, u_hover, u_scale, pos_cap):
     """Advance vehicle i by ``n_sub`` RK4 steps of ``dt`` from substep ``n0`` (time n0 dt), the
     cascade (with gain set ``gains[g]``) or the held command ``ud`` acting before each;
-    ``refs[i, r0 + j]`` is the reference at substep j, ``p`` the vehicle's parameter tuple.  Returns the last commanded U and the sum
-    over substeps of the normalised effort ``|(U - U_hover) / u_scale|^2``.
+    ``refs[i, r0 + j]`` is the reference at substep j (and ``r0 + n_sub`` at the end), ``p`` the
+    vehicle's parameter tuple.
+
+    Returns the last commanded U and the sums over the substeps, each taken at the end of its
+    substep (so that rewards and metrics do not depend on the decimation): normalised effort
+    ``|(U - U_hover) / u_scale|^2``, e_x^2, e_y^2, e_z^2, e_psi^2, min(|e_pos|^2, pos_cap^2),
+    |e_pos|, and the smallest cos(tilt) = cos(phi) cos(theta).
 
     Everything is indexed, not sliced: array views inside a parallel loop cost atomic
     reference counts shared between threads."""
     uc = ud
     effort = 0.0
+    sx = sy = sz = spsi = scap = sabs = 0.0
+    min_cos = 1.0
+    cap2 = pos_cap * pos_cap
     for j in range(n_sub):
         xs = load_state(x, i)
         ua = load_applied(x, i)
@@ -65,7 +73,18 @@ def advance(x, mem, i, n0, first, refs, r0, p, terms, law, gains, g, gu, res, ud
             effort += e * e
         xn, un = rk4_lag_step(xs, ua, uc, (n0 + j) * dt, dt, p, terms, i)
         store_state(x, i, xn, un)
-    return uc, effort
+        r = r0 + j + 1
+        ex, ey, ez = refs[i, r, 0] - xn[6], refs[i, r, 1] - xn[8], refs[i, r, 2] - xn[10]
+        epsi = wrap_angle(refs[i, r, 3] - xn[4])
+        e2 = ex * ex + ey * ey + ez * ez
+        sx += ex * ex
+        sy += ey * ey
+        sz += ez * ez
+        spsi += epsi * epsi
+        scap += min(e2, cap2)
+        sabs += math.sqrt(e2)
+        min_cos = min(min_cos, sincos(xn[0])[1] * sincos(xn[2])[1])
+    return uc, (effort, sx, sy, sz, spsi, scap, sabs, min_cos)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -123,7 +142,7 @@ def _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits,
             angle_log[i, k, 1] = np.nan
             continue
         uc, _ = advance(x, mem, i, k, k == 0, refs, k, pi, terms, law, gains, i, _ONES6, _ZEROS6,
-                        (0.0, 0.0, 0.0, 0.0), cc, dt, 1, u_hover, u_scale)
+                        (0.0, 0.0, 0.0, 0.0), cc, dt, 1, u_hover, u_scale, limits[1])
         for c in range(4):
             u_log[i, k, c] = uc[c]
         angle_log[i, k, 0] = mem[i, 0]
@@ -193,44 +212,46 @@ def _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_
         out = cascade_law(LAW_FLC, f, mem[i, 0], mem[i, 1], first, base_gains, 0, _ONES6, _ZEROS6, mem, i, cc)
         mem[i, 0] = out[4]
         mem[i, 1] = out[5]
-    _, effort = advance(x, mem, i, step[i] * n_sub, first, refs, 0, load_params(p, i), terms, law, base_gains, 0,
-                        gu, res, ud, cc, dt, n_sub, u_hover, u_scale)
+    _, sums = advance(x, mem, i, step[i] * n_sub, first, refs, 0, load_params(p, i), terms, law, base_gains, 0,
+                        gu, res, ud, cc, dt, n_sub, u_hover, u_scale, limits[1])
     code = limit_code(x, i, refs, i, n_sub, limits)
     if code == CODE_NONFINITE:
         store_state(x, i, x_prev, u_prev)
     codes[i] = code
     observe(x, i, refs, n_sub, mem, u_hover, u_scale, obs_low, obs_high, obs)
-    # reward terms (see RewardWeights)
-    e2 = min(obs[i, 0] * obs[i, 0] + obs[i, 1] * obs[i, 1] + obs[i, 2] * obs[i, 2], limits[1] * limits[1])
-    eff = effort / n_sub
-    eff = min(eff, 1e6) if math.isfinite(eff) else 1e6
+    # reward terms (see RewardWeights): integrals over the env step at the dt resolution
+    effort, sx, sy, sz, spsi, scap, sabs, min_cos = sums
+    lim2 = limits[1] * limits[1]
+    if code == CODE_NONFINITE:  # the sums are not finite: charge the limits
+        effort, sx, sy, sz, spsi, sabs, min_cos = 1e6 * n_sub, lim2 * n_sub, lim2 * n_sub, lim2 * n_sub, 0.0, limits[1] * n_sub, -1.0
+        scap = lim2 * n_sub
+    effort = min(effort, 1e6 * n_sub)
     da = 0.0
     for j in range(n_act):
         d = action[i, j] - prev_action[i, j]
         da += d * d
-    r_pos = -dte * weights[0] * e2
-    r_yaw = -dte * weights[1] * obs[i, 6] * obs[i, 6]
-    r_eff = -dte * weights[2] * eff
+    r_pos = -dt * weights[0] * scap
+    r_yaw = -dt * weights[1] * spsi
+    r_eff = -dt * weights[2] * effort
     r_smooth = -dte * weights[3] * da
     r_term = 0.0
     if code != CODE_OK:
         remaining = max(n_steps[i] - step[i] - 1, 0) * dte
-        r_term = -weights[4] * weights[0] * limits[1] * limits[1] * remaining
+        r_term = -weights[4] * weights[0] * lim2 * remaining
     reward_terms[i, 0] = r_pos
     reward_terms[i, 1] = r_yaw
     reward_terms[i, 2] = r_eff
     reward_terms[i, 3] = r_smooth
     reward_terms[i, 4] = r_term
     reward[i] = r_pos + r_yaw + r_eff + r_smooth + r_term
-    # episode metrics
-    acc[i, 0] += obs[i, 0] * obs[i, 0] * dte
-    acc[i, 1] += obs[i, 1] * obs[i, 1] * dte
-    acc[i, 2] += obs[i, 2] * obs[i, 2] * dte
-    acc[i, 3] += obs[i, 6] * obs[i, 6] * dte
-    acc[i, 4] += math.sqrt(e2) * dte
-    acc[i, 5] += eff * dte
-    # max tilt: tracked as the smallest cos(tilt) = cos(phi) cos(theta), the angle at the end
-    acc[i, 6] = min(acc[i, 6], sincos(x[i, 0])[1] * sincos(x[i, 2])[1])
+    # episode metrics, at the dt resolution
+    acc[i, 0] += sx * dt
+    acc[i, 1] += sy * dt
+    acc[i, 2] += sz * dt
+    acc[i, 3] += spsi * dt
+    acc[i, 4] += sabs * dt
+    acc[i, 5] += effort * dt
+    acc[i, 6] = min(acc[i, 6], min_cos)
     for j in range(n_act):
         prev_action[i, j] = action[i, j]
 

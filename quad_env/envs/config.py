@@ -22,11 +22,14 @@ RENDER_MODES = ("rgb_array", "human")
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Per-step reward ``r = -dt_env (position |e_p|^2 + yaw e_psi^2 + effort |u_n|^2 + smoothness |a - a_prev|^2)``.
+    """Per-step reward: minus the integral over the env step, at the ``dt`` resolution, of
+    ``position |e_p|^2 + yaw e_psi^2 + effort |u_n|^2``, minus ``smoothness |a - a_prev|^2 dt_env``.
 
     ``|e_p|`` is the position error (m, capped at the position limit), ``e_psi`` the wrapped yaw
     error (rad), ``u_n`` the commanded U normalised about hover (see the env docstring) and ``a``
-    the action.  The sum over an episode is minus a weighted ISE.  On termination the episode
+    the action.  The errors are sampled after every ``dt`` step, whatever the decimation, so
+    the sum over an episode is minus a weighted ISE with the same definition for every
+    controller.  On termination the episode
     gets ``termination`` times the cost of the position error staying at its limit for the
     remaining time, so ending an episode early never pays.
     """

@@ -73,9 +73,11 @@ class QuadFLCEnv(gym.Env):
 
     ## Rewards
 
-    ``r = -dt_env (w_p |e_p|^2 + w_psi e_psi^2 + w_u |u_n|^2 + w_a |a - a_prev|^2)`` with
-    ``u_n = (U_cmd - U_hover) / u_scale`` averaged over the substeps (weights in
-    :class:`RewardWeights`: 1, 0.1, 0.01, 0.01), so an episode's return is minus a weighted ISE.
+    ``r = -sum_j dt (w_p |e_p|^2 + w_psi e_psi^2 + w_u |u_n|^2) - dt_env w_a |a - a_prev|^2``, the
+    sum over the ``decimation`` substeps j of the env step with the errors taken after each
+    ``dt`` step, and ``u_n = (U_cmd - U_hover) / u_scale`` (weights in :class:`RewardWeights`:
+    1, 0.1, 0.01, 0.01).  An episode's return is minus a weighted ISE, defined the same way
+    whatever the decimation; ``info["episode_metrics"]`` uses the same sampling.
     A terminated episode also gets ``-w_term w_p max_position_error^2 T_remaining``.  Each term is
     in ``info`` as ``reward_position``, ``reward_yaw``, ``reward_effort``, ``reward_smoothness``,
     ``reward_termination``.
@@ -185,7 +187,7 @@ class QuadFLCEnv(gym.Env):
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("QuadFLCEnv.step() called before reset() or after the episode ended; call reset() first")
-        a, bad = validate_actions(np.asarray(action, dtype=np.float64).reshape(1, -1), self.config, "action")
+        a, bad = validate_actions(action, self.config, "action")
         b = self._batch
         reward, terminated, truncated, terms = b.step(a, bad)
         done = bool(terminated[0] or truncated[0])
@@ -244,11 +246,19 @@ class QuadFLCEnv(gym.Env):
         return self._batch.vehicle[0]
 
 
-def validate_actions(actions: np.ndarray, config: EnvConfig, argument: str) -> tuple[np.ndarray, np.ndarray | None]:
-    """Shape check, non-finite policy, clip.  Returns (clipped actions, mask of non-finite rows or None)."""
+def validate_actions(actions, config: EnvConfig, argument: str, num_envs: int | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Shape check, non-finite policy, clip.  ``num_envs`` None: one env's action, shape (A,) (or (1, A));
+    else a batch of shape (num_envs, A).  Returns (clipped actions (N, A), mask of non-finite rows or None)."""
     n_act = config.action_size
-    if actions.ndim != 2 or actions.shape[1] != n_act:
-        raise ValueError(f"{argument} must have shape ({n_act},) per env for control={config.control!r}, got {actions.shape}")
+    try:
+        actions = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{argument} must be an array of numbers, got {type(actions).__name__} {actions!r}") from exc
+    expected = (n_act,) if num_envs is None else (num_envs, n_act)
+    # no reshaping of other shapes: a (2, 3) array is not a (6,) action
+    if not (actions.shape == expected or (num_envs is None and actions.shape == (1, n_act))):
+        raise ValueError(f"{argument} must have shape {expected} for control={config.control!r}, got {actions.shape}")
+    actions = actions.reshape(-1, n_act)
     bad = None
     if not np.isfinite(actions).all():
         finite = np.isfinite(actions).all(axis=1)

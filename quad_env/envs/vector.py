@@ -72,7 +72,7 @@ class QuadFLCVectorEnv(VectorEnv):
         if not self._has_reset:
             raise RuntimeError("QuadFLCVectorEnv.step() called before reset()")
         b = self._batch
-        a, bad = validate_actions(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1), self.config, "actions")
+        a, bad = validate_actions(actions, self.config, "actions", self.num_envs)
         resetting = self._autoreset.copy()
         if resetting.any():
             a[resetting] = 0.0
@@ -122,7 +122,7 @@ class QuadFLCVectorEnv(VectorEnv):
     # used by the SB3 adapter ---------------------------------------------------------------------
     def _step_no_autoreset(self, actions: np.ndarray):
         """Step every env; the caller resets the envs that ended (SB3's same-step convention)."""
-        a, bad = validate_actions(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1), self.config, "actions")
+        a, bad = validate_actions(actions, self.config, "actions", self.num_envs)
         reward, terminated, truncated, terms = self._batch.step(a, bad)
         return reward, terminated, truncated, terms, bad
 
