@@ -182,9 +182,11 @@ def rollout_serial(x0, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_ho
 @nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
                   n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                  obs, reward, reward_terms, codes, acc):
+                  obs, reward, reward_terms, codes, trunc, acc):
     n_act = action.shape[1]
     dte = dt * n_sub
+    for j in range(n_act):  # finite actions outside [-1, 1] are clipped (the caller owns this array)
+        action[i, j] = min(max(action[i, j], -1.0), 1.0)
     if not custom[i]:
         sine_sum_row(coefs, i, step[i], n_sub, dt, refs)
     first = step[i] == 0
@@ -254,36 +256,39 @@ def _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_
     acc[i, 6] = min(acc[i, 6], min_cos)
     for j in range(n_act):
         prev_action[i, j] = action[i, j]
+    step[i] += 1
+    trunc[i] = code == CODE_OK and step[i] >= n_steps[i]
 
 
 @nb.njit(cache=True, parallel=True, fastmath=FASTMATH)
 def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
                     n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                    obs, reward, reward_terms, codes, acc):
+                    obs, reward, reward_terms, codes, trunc, acc):
     """One env step of N envs (the vector env and the single env, N = 1).
 
     ``step`` (N,) is each env's env-step index and ``n_steps`` its episode length; ``refs``
     (N, n_sub + 1, 8) the references at the substeps and at the end of the step, filled here from
     ``coefs`` unless ``custom[i]`` (then the caller filled them); ``base_gains`` (1, 6, 3);
     ``weights`` = (position, yaw, effort, smoothness, termination).  Writes observations
-    (N, OBS_SIZE), rewards (N,) and their five terms (N, 5), termination codes (N,), and
+    (N, OBS_SIZE), rewards (N,) and their five terms (N, 5), termination codes (N,), the
+    time-limit flags (N,) (``step`` is advanced here), and
     accumulates the episode metrics in ``acc`` (N, 7) = ISE x, y, z, psi, IAE position, effort,
     min cos(tilt) (start it at 1).  A non-finite state is rolled back to the last finite one (so observations
     stay finite)."""
     for i in nb.prange(x.shape[0]):
         _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
                       n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                      obs, reward, reward_terms, codes, acc)
+                      obs, reward, reward_terms, codes, trunc, acc)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
 def env_step_serial(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
                     n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                    obs, reward, reward_terms, codes, acc):
+                    obs, reward, reward_terms, codes, trunc, acc):
     for i in range(x.shape[0]):
         _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
                       n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                      obs, reward, reward_terms, codes, acc)
+                      obs, reward, reward_terms, codes, trunc, acc)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)

@@ -54,6 +54,7 @@ class EnvBatch:
         self.prev_action = np.zeros((n, config.action_size))
         self.obs = np.zeros((n, OBS_SIZE))
         self.codes = np.zeros(n, dtype=np.int64)
+        self.trunc = np.zeros(n, dtype=np.bool_)
         self.acc = np.zeros((n, 7))  # ise x, y, z, psi; iae position; effort; min cos(tilt)
         self.scenarios: list[Scenario | None] = [None] * n
         self.vehicle: list[QuadParams] = [config.params] * n
@@ -152,11 +153,13 @@ class EnvBatch:
             self.refs[i] = reference_table(self.custom[i], times)
 
     def step(self, action: np.ndarray, bad_action: np.ndarray | None = None):
-        """Advance all envs.  ``action`` is finite and clipped, shape (N, A); ``bad_action`` marks
+        """Advance all envs.  ``action`` (N, A) is finite, owned by the caller and clipped here in
+        place; ``bad_action`` marks
         envs whose action was non-finite (they do not move and terminate).
         Returns (reward, terminated, truncated, reward terms (N, 5) in REWARD_TERMS order)."""
         cfg = self.cfg
-        self._fill_refs(custom_only=True)
+        if self._custom_idx:
+            self._fill_refs(custom_only=True)
         bad = bad_action is not None and bool(bad_action.any())
         if bad:
             held = (self.x[bad_action].copy(), self.mem[bad_action].copy(), self.acc[bad_action].copy(),
@@ -164,8 +167,8 @@ class EnvBatch:
         self._kernel(self.x, self.mem, self.step_idx, self.n_steps, self.coefs, self.is_custom, self.refs, self.p,
                         self.terms, self.gains, action, self.prev_action, cfg.mode, self.cc, cfg.dt, cfg.decimation,
                         self.u_hover, cfg.u_scale, cfg.residual_scale, self.log_gain_range, self.limits, self.obs_low,
-                        self.obs_high, self.weights, self.obs, self.reward, self.reward_terms, self.codes, self.acc)
-        self.step_idx += 1
+                        self.obs_high, self.weights, self.obs, self.reward, self.reward_terms, self.codes, self.trunc,
+                        self.acc)
         terminated = self.codes != CODE_OK
         if bad:
             self.x[bad_action], self.mem[bad_action], self.acc[bad_action], self.prev_action[bad_action] = held
@@ -177,8 +180,8 @@ class EnvBatch:
             for i in np.nonzero(bad_action)[0]:
                 observe(self.x, i, self.refs, 0, self.mem, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
             terminated |= bad_action
-        truncated = (self.step_idx >= self.n_steps) & ~terminated
-        return self.reward, terminated, truncated, self.reward_terms
+            self.trunc[bad_action] = False
+        return self.reward, terminated, self.trunc, self.reward_terms
 
     # reporting ---------------------------------------------------------------------------------
     def termination_reason(self, i: int, bad_action: bool = False) -> str:

@@ -190,24 +190,24 @@ class QuadFLCEnv(gym.Env):
         a, bad = validate_actions(action, self.config, "action")
         b = self._batch
         reward, terminated, truncated, terms = b.step(a, bad)
-        done = bool(terminated[0] or truncated[0])
+        term, trunc = bool(terminated[0]), bool(truncated[0])
         info = self._info(terms=terms)
-        if terminated[0]:
+        if term:
             info["termination_reason"] = b.termination_reason(0, bool(bad is not None and bad[0]))
-        if done:
+        if term or trunc:
             info["episode_metrics"] = {k: float(v[0]) for k, v in b.episode_metrics(np.array([0])).items()}
             self._needs_reset = True
-        self._trace.append(b.x[0, :12].copy())
-        if self.render_mode == "human":
-            self.render()
-        return b.obs[0].copy(), float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
+        if self.render_mode is not None:
+            self._trace.append(b.x[0, :12].copy())
+            if self.render_mode == "human":
+                self.render()
+        return b.obs[0].copy(), float(reward[0]), term, trunc, info
 
-    def _info(self, reset: bool = False, terms: dict | None = None) -> dict[str, Any]:
+    def _info(self, reset: bool = False, terms: np.ndarray | None = None) -> dict[str, Any]:
         b = self._batch
-        info: dict[str, Any] = {"t": float(b.step_idx[0] * self.config.dt_env), "scenario": b.scenarios[0].name}
+        info: dict[str, Any] = {"t": int(b.step_idx[0]) * self.config.dt_env, "scenario": b.scenarios[0].name}
         if terms is not None:
-            for j, k in enumerate(REWARD_TERMS):
-                info[k] = float(terms[0, j])
+            info.update(zip(REWARD_TERMS, terms[0].tolist()))
         return info
 
     # rendering -------------------------------------------------------------------------------------
@@ -247,11 +247,12 @@ class QuadFLCEnv(gym.Env):
 
 
 def validate_actions(actions, config: EnvConfig, argument: str, num_envs: int | None = None) -> tuple[np.ndarray, np.ndarray | None]:
-    """Shape check, non-finite policy, clip.  ``num_envs`` None: one env's action, shape (A,) (or (1, A));
-    else a batch of shape (num_envs, A).  Returns (clipped actions (N, A), mask of non-finite rows or None)."""
+    """Shape check and the non-finite policy.  ``num_envs`` None: one env's action, shape (A,) (or
+    (1, A)); else a batch of shape (num_envs, A).  Returns (a float64 copy (N, A), which the core
+    clips to [-1, 1] in place, mask of non-finite rows or None)."""
     n_act = config.action_size
     try:
-        actions = np.asarray(actions, dtype=np.float64)
+        actions = np.array(actions, dtype=np.float64)  # a copy: the core clips it in place
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{argument} must be an array of numbers, got {type(actions).__name__} {actions!r}") from exc
     expected = (n_act,) if num_envs is None else (num_envs, n_act)
@@ -268,4 +269,4 @@ def validate_actions(actions, config: EnvConfig, argument: str, num_envs: int | 
                              "(pass nonfinite_action='terminate' to end those episodes instead)")
         bad = ~finite
         actions = np.where(finite[:, None], actions, 0.0)
-    return np.clip(actions, -1.0, 1.0), bad
+    return actions, bad
