@@ -2,7 +2,8 @@
 same run so machine noise cancels.  Used by ``benchmarks/env_speed.py`` and ``quadflc bench``.
 
 * single env through ``gym.make("QuadFLC-v0")`` vs ``gym.make("CartPole-v1")``, random actions;
-* the native vector env at N = 4096 vs a ``SyncVectorEnv`` of 16 single envs;
+* the native vector env at N = 4096 (random actions, and the zero action) vs a
+  ``SyncVectorEnv`` of 16 single envs;
 * SB3 PPO training throughput with the native adapter vs ``DummyVecEnv`` over the same envs.
 
 Every figure is the median of several repetitions.
@@ -58,13 +59,13 @@ def single_env_rate(env_id: str, steps: int, repeats: int, **kwargs) -> float:
     return rate
 
 
-def native_vector_rate(num_envs: int, steps: int, repeats: int) -> float:
+def native_vector_rate(num_envs: int, steps: int, repeats: int, random_actions: bool = True) -> float:
     from quad_env.envs.vector import QuadFLCVectorEnv
 
     venv = QuadFLCVectorEnv(num_envs=num_envs)
     venv.reset(seed=0)
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, (8, num_envs, venv.single_action_space.shape[0]))
+    actions = rng.uniform(-1, 1, (8, num_envs, venv.single_action_space.shape[0])) * (1.0 if random_actions else 0.0)
 
     def run(n: int) -> None:
         for k in range(n):
@@ -120,11 +121,14 @@ def run_env_benchmarks(quick: bool = False) -> list[Row]:
     rows.append(Row("single env, gym.make, random actions", quad, "steps/s", f"CartPole-v1: {cart:,.0f} steps/s",
                     quad / cart, ">= 0.5x CartPole", quad / cart >= 0.5))
     n_big = 1024 if quick else 4096
-    native = native_vector_rate(n_big, 20 if quick else 100, reps)
     sync = sync_vector_rate(16, 100 if quick else 500, reps)
-    rows.append(Row(f"native vector env, N = {n_big}", native, "env-steps/s", f"SyncVectorEnv x16: {sync:,.0f} env-steps/s",
-                    native / sync, ">= 100x SyncVectorEnv(16) and >= 3M env-steps/s",
-                    None if quick else bool(native / sync >= 100 and native >= 3e6)))
+    for random_actions in (True, False):
+        native = native_vector_rate(n_big, 20 if quick else 100, reps, random_actions)
+        what = "random actions (episodes end and reset often)" if random_actions else "zero action (the paper FLC)"
+        rows.append(Row(f"native vector env, N = {n_big}, {what}", native, "env-steps/s",
+                        f"SyncVectorEnv x16 (random actions): {sync:,.0f} env-steps/s", native / sync,
+                        ">= 100x SyncVectorEnv(16) and >= 3M env-steps/s",
+                        None if quick else bool(native / sync >= 100 and native >= 3e6)))
     n_ppo = 16
     ts = n_ppo * 128 * (1 if quick else 4)
     fast = ppo_rate(True, n_ppo, ts, 2 if quick else 3)
