@@ -224,9 +224,11 @@ def _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_
     # reward terms (see RewardWeights): integrals over the env step at the dt resolution
     effort, sx, sy, sz, spsi, scap, sabs, min_cos = sums
     lim2 = limits[1] * limits[1]
-    if code == CODE_NONFINITE:  # the sums are not finite: charge the limits
-        effort, sx, sy, sz, spsi, sabs, min_cos = 1e6 * n_sub, lim2 * n_sub, lim2 * n_sub, lim2 * n_sub, 0.0, limits[1] * n_sub, -1.0
+    if code == CODE_NONFINITE:  # the error sums are not finite: charge the limits
+        sx, sy, sz, spsi, sabs, min_cos = lim2 * n_sub, lim2 * n_sub, lim2 * n_sub, 0.0, limits[1] * n_sub, -1.0
         scap = lim2 * n_sub
+        if not math.isfinite(effort):  # a finite command (direct mode, always) keeps its own effort
+            effort = 1e6 * n_sub
     effort = min(effort, 1e6 * n_sub)
     da = 0.0
     for j in range(n_act):
