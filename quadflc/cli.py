@@ -78,7 +78,7 @@ def _controller_help() -> str:
 
 @main.command("fly", short_help="Fly one scenario; print metrics, write figure/CSV/JSON.")
 @scenario_argument
-@click.option("--controller", default="flc", show_default=True, metavar="NAME", help=_controller_help())
+@click.option("--controller", default="flc", show_default=True, metavar="NAME|PATH", help=_controller_help())
 @click.option("--gains", default=None, metavar="NAME",
               help="FLC gain set from baselines.fuzzy.gain_sets() ('paper' and the JSON files of baselines/gain_sets/). "
                    "Default: the paper's gains. Only with --controller flc.")

@@ -42,16 +42,20 @@ err_console = _console(stderr=True)
 CONTROLLERS = {
     "flc": "the paper's six-FLC Takagi-Sugeno cascade (baselines.fuzzy.FLCCascade; --gains picks its gain set)",
     "pid": "the cascade PID baseline with the same structure (baselines.pid.PIDCascade)",
+    "PATH": "a trained PPO model (.zip with its metadata .json beside it, e.g. baselines/models/ppo_gains.zip), "
+            "flown in its own env mode; it runs pickled code, so only your own or shipped models",
 }
 
 
 def resolve_controller(name: str, gains: str | None = None):
     """The controller object for ``--controller NAME`` (and ``--gains``, FLC only).
 
-    Raises :class:`click.BadParameter` (a one-line usage error, exit code 2) for an unknown name.
-    Extension point: a trained policy given as a path (``--controller runs/ppo/model.zip``) is
-    resolved here, to an object with ``control(t, state, reference)`` that
-    :func:`quad_env.simulate` flies; a name wins over a path.
+    ``NAME`` is ``flc``, ``pid`` or the path of a trained model (``.zip`` with its metadata JSON
+    beside it, see :mod:`train.models`); a name wins over a path.  A model's metadata is checked
+    (control mode, observation and action sizes) before SB3 opens the zip; the result is a
+    :class:`quadflc.model_controller.ModelController`, which :func:`fly` flies in its own env mode.
+    Raises :class:`click.BadParameter` (a one-line usage error, exit code 2) for an unknown name,
+    a missing model or metadata file, or a model that does not fit this version's env.
     """
     if name == "flc":
         from baselines.fuzzy import FLCCascade, gain_sets
@@ -67,7 +71,43 @@ def resolve_controller(name: str, gains: str | None = None):
         from baselines.pid import PIDCascade
 
         return PIDCascade()
-    raise click.BadParameter(unknown_name_message("controller", name, CONTROLLERS), param_hint="'--controller'")
+    if looks_like_path(name):
+        return resolve_model(name)
+    names = {k: v for k, v in CONTROLLERS.items() if k != "PATH"}
+    raise click.BadParameter(unknown_name_message("controller", name, names) + " (or the path of a model .zip)",
+                             param_hint="'--controller'")
+
+
+def looks_like_path(name: str) -> bool:
+    return name.endswith((".zip", ".json")) or os.sep in name or "/" in name or Path(name).exists()
+
+
+def resolve_model(path_text: str):
+    """A :class:`ModelController` for the model at ``path_text``, or a one-line usage error."""
+    from train.models import check_metadata, read_metadata
+
+    path = Path(path_text)
+    if path.suffix != ".zip":
+        path = path.with_suffix(".zip")
+
+    def bad(message: str) -> click.BadParameter:
+        return click.BadParameter(" ".join(str(message).split()), param_hint="'--controller'")
+
+    if not path.is_file():
+        raise bad(f"no model file {path}")
+    try:
+        meta = read_metadata(path)
+        check_metadata(meta, path, None)
+    except FileNotFoundError as exc:
+        raise bad(str(exc)) from exc
+    except (ValueError, AttributeError, TypeError) as exc:  # mismatched, or not a QuadFLC metadata JSON at all
+        raise bad(f"{path}: {exc}" if str(path) not in str(exc) else str(exc)) from exc
+    from quadflc.model_controller import ModelController
+
+    try:
+        return ModelController(path)
+    except Exception as exc:  # noqa: BLE001 - a corrupt zip: SB3 raises many kinds; report it as one line
+        raise bad(f"{path}: cannot load the model ({type(exc).__name__}: {exc})") from exc
 
 
 def check_scenario(ctx: click.Context | None, param: click.Parameter | None, value: str) -> str:
@@ -113,11 +153,14 @@ def note_compiling() -> None:
 
 
 def fly(scenario: str, controller, params: str, dt: float) -> FlightLog:
-    """:func:`quad_env.simulate`, with a dt warning as a one-line note and errors as usage errors."""
+    """:func:`quad_env.simulate` (or a model controller's own ``fly``), with a dt warning as a one-line note and errors as usage errors."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnstableStepWarning)
         try:
-            log = simulate(scenario, controller, params=params, dt=dt)
+            if hasattr(controller, "fly"):  # a trained model: flown in its env (quadflc.model_controller)
+                log = controller.fly(scenario, params=params, dt=dt)
+            else:
+                log = simulate(scenario, controller, params=params, dt=dt)
         except ValueError as exc:
             raise click.UsageError(str(exc)) from exc
     for w in caught:

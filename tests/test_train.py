@@ -98,16 +98,16 @@ def test_latest_checkpoint_ignores_temporary_files(tmp_path):
     assert latest_checkpoint(tmp_path).name == "ckpt_000000000128.pkl"
 
 
-@pytest.mark.parametrize("decimation", [1, 2])
+@pytest.mark.parametrize("decimation", [1, 2, 25])
 def test_evaluation_scores_the_flc_as_documented(decimation):
     """The FLC (zero action in a gains env) on the paper step: ISE, RMSE and max tilt computed by
-    hand from simulate()'s flight sampled every decimation steps."""
+    hand from simulate()'s flight sampled every dt, whatever the decimation."""
     [result] = evaluate(Contender("flc", {"control": "gains"}, lambda env: ZeroPolicy()), [Episode("paper-step", 0)],
                         {"decimation": decimation})
     log = simulate("paper-step", FLCCascade(), dt=0.01)
-    e = log.errors[decimation::decimation, :3]
-    ise = float(np.sum(e**2) * 0.01 * decimation)
-    state = log.state[decimation::decimation]
+    e = log.errors[1:, :3]
+    ise = float(np.sum(e**2) * 0.01)
+    state = log.state[1:]
     tilt = np.degrees(np.arccos(np.cos(state[:, 0]) * np.cos(state[:, 2]))).max()
     assert not result.failed
     assert result.metrics["ise_position"] == pytest.approx(ise, rel=1e-9)

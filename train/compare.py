@@ -11,7 +11,7 @@ Contenders: the FLC with the paper's gains, the FLC with the tuned gains
 
 Training and gain tuning use other seeds (training envs ``seed + i``; held-out evaluation during
 training and tuning 500000..), so none of these episodes was seen.  Every contender runs at the
-PPO models' ``dt`` and ``decimation`` (see :mod:`train.evaluate`).
+models' ``dt``, each at its own decimation (see :func:`contenders`).
 
     quadflc compare --out results/           # or: python -m train.compare --out results/
 """
@@ -37,28 +37,39 @@ RANDOM_SETS = (("random", 1_000_000), ("random-disturbed", 2_000_000))
 MODES = ("gains", "residual", "direct")
 
 
+#: env kwargs of a model's metadata that the evaluation sets itself (the episode sets the task and vehicle)
+EPISODE_KEYS = ("control", "scenario", "params", "param_randomization")
+
+
 def contenders(models: dict[str, Path] | None = None, tuned: str | None = "tuned") -> tuple[list[Contender], dict[str, Any]]:
-    """The contenders and the shared env kwargs (dt and decimation of the PPO models, which must agree)."""
+    """The contenders and the env kwargs they share (``dt``).
+
+    Each controller is evaluated at its own decimation: the FLCs and the PID at decimation 1 (they
+    act every dt), each PPO model at the decimation (and with the env kwargs) it was trained with.
+    The env integrates rewards and metrics every dt inside an env step, so the metrics have the
+    same definition (errors sampled every dt) for all of them.  The models must share one dt."""
     models = {m: MODELS_DIR / f"ppo_{m}.zip" for m in MODES} if models is None else models
     loaded = {m: load_model(p, mode=m) for m, p in models.items() if Path(p).is_file()}
-    shared: dict[str, Any] = {"decimation": 2}
-    settings = {m: {k: env_kwargs(m, pol.env_kwargs).get(k, d) for k, d in (("dt", 0.01), ("decimation", 1))}
-                for m, pol in loaded.items()}
-    if settings:
-        distinct = {tuple(sorted(s.items())) for s in settings.values()}
-        if len(distinct) > 1:
-            raise ValueError(f"the PPO models were trained at different dt/decimation {settings}; the comparison needs "
-                             "one metric sampling for all (train them with the same decimation)")
-        shared = dict(next(iter(settings.values())))
-    out = [Contender("flc-paper", {"control": "gains"}, lambda env: ZeroPolicy(), "FLC, paper gains")]
+    model_kw = {m: {k: v for k, v in pol.env_kwargs.items() if k not in EPISODE_KEYS} for m, pol in loaded.items()}
+    dts = {float(kw.get("dt", 0.01)) for kw in model_kw.values()} or {0.01}
+    if len(dts) > 1:
+        raise ValueError(f"the PPO models were trained at different dt {sorted(dts)}; the comparison needs one dt")
+    shared: dict[str, Any] = {"dt": dts.pop()}
+    out = [Contender("flc-paper", {"control": "gains", "decimation": 1}, lambda env: ZeroPolicy(), "FLC, paper gains")]
     if tuned is not None and tuned in gain_sets():
         g = gain_sets()[tuned]
-        out.append(Contender(f"flc-{tuned}", {"control": "gains", "base_gains": g.as_array()}, lambda env: ZeroPolicy(),
-                             f"FLC, {tuned} gains"))
-    out.append(Contender("pid", {"control": "direct"}, lambda env: PIDPolicy(env), "cascade PID"))
+        out.append(Contender(f"flc-{tuned}", {"control": "gains", "decimation": 1, "base_gains": g.as_array()},
+                             lambda env: ZeroPolicy(), f"FLC, {tuned} gains"))
+    out.append(Contender("pid", {"control": "direct", "decimation": 1}, lambda env: PIDPolicy(env), "cascade PID"))
     for m, pol in loaded.items():
-        out.append(Contender(f"ppo-{m}", {"control": m}, lambda env, pol=pol: pol, f"PPO, {m} mode ({models[m].name})"))
+        kw = {k: v for k, v in env_kwargs(m, model_kw[m]).items() if k != "dt"}
+        kw.setdefault("decimation", 1)
+        out.append(Contender(f"ppo-{m}", kw, lambda env, pol=pol: pol, f"PPO, {m} mode ({models[m].name})"))
     return out, shared
+
+
+def decimations(cons: Sequence[Contender]) -> dict[str, int]:
+    return {c.name: int(c.env_kwargs.get("decimation", 1)) for c in cons}
 
 
 def episode_sets(n_random: int, paper: bool = True) -> dict[str, list[Episode]]:
@@ -91,7 +102,7 @@ def run_comparison(out_dir: Path, n_random: int = 200, models: dict[str, Path] |
             episodes_rows += [r.row() | {"set": set_name} for r in results]
     _write_csv(out_dir / "comparison.csv", rows)
     _write_csv(out_dir / "episodes.csv", episodes_rows)
-    table = markdown_table(rows, shared, n_random)
+    table = markdown_table(rows, shared, n_random, decimations(cons))
     (out_dir / "comparison.md").write_text(table)
     if figures and paper:
         write_figures(out_dir, cons, shared)
@@ -112,9 +123,11 @@ def _pm(mean: float, std: float, digits: int = 3) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
-def markdown_table(rows: Sequence[dict[str, Any]], shared: dict[str, Any], n_random: int) -> str:
-    lines = [f"Evaluation at dt = {shared.get('dt', 0.01)} s, decimation {shared.get('decimation', 1)} "
-             f"(metrics sampled every {shared.get('dt', 0.01) * shared.get('decimation', 1):g} s); random sets: "
+def markdown_table(rows: Sequence[dict[str, Any]], shared: dict[str, Any], n_random: int,
+                   decimation: dict[str, int] | None = None) -> str:
+    rates = ", ".join(f"{name} {d}" for name, d in (decimation or {}).items())
+    lines = [f"Evaluation at dt = {shared.get('dt', 0.01)} s, each controller at its own decimation ({rates}); "
+             f"errors and effort integrated every dt whatever the decimation; random sets: "
              f"{n_random} held-out episodes each; mean ± standard deviation over episodes.", "",
              "| set | controller | episodes | RMSE pos (m) | ISE pos (m² s) | ISE vs FLC paper | failure rate | effort | max tilt (deg) |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]

@@ -9,23 +9,24 @@ env seeded alike fly the same episode (``tests/test_train.py`` checks it).
 
 Scoring (exactly what the env reports in ``info["episode_metrics"]`` at the end of an episode):
 
-* errors are sampled at the end of every env step, i.e. every ``dt * decimation`` seconds;
-  ``ise_position = sum_k |p_d(t_k) - p(t_k)|^2 * dt_env`` over the episode's env steps
-  (``t_k = k dt_env``, k = 1..K), ``rmse_position = sqrt(ise_position / duration)``;
+* errors are sampled after every ``dt`` plant step, whatever the decimation (the env integrates
+  them inside each env step): ``ise_position = sum_k |p_d(t_k) - p(t_k)|^2 * dt`` over the
+  episode's plant steps (``t_k = k dt``, k = 1..K; the position error capped at
+  ``max_position_error``), ``rmse_position = sqrt(ise_position / duration)``;
 * ``effort`` = sum over the plant steps of ``|(U_cmd - U_hover) / u_scale|^2 * dt``;
-* ``max_tilt_deg`` = the largest tilt at the env-step samples;
-* ``failed`` = the episode was terminated (tilt or position-error limit, or non-finite state).
+* ``max_tilt_deg`` = the largest tilt after any plant step;
+* ``failed`` = the episode was terminated (tilt or position-error limit, or non-finite state;
+  the env checks the limits at the end of each env step).
 
-So that the sampling is identical for all policies, every policy in a comparison runs in envs
-with the same ``dt`` and ``decimation`` (the PPO models' decimation, 2 by default: see
-``train/hyperparams/ppo.yml``).  The FLC (paper or tuned gains) runs in a ``gains`` env with the
-zero action, so its cascade still runs at every ``dt``; the PID runs in a ``direct`` env, so it
-acts every ``dt * decimation`` like the PPO policies.
+So every controller can be evaluated at its own decimation with the same metric definitions:
+the comparison (``train/compare.py``) runs the FLC (paper or tuned gains, in a ``gains`` env with
+the zero action) and the PID (in a ``direct`` env) at decimation 1, and each PPO model at the
+decimation it was trained with (``gains``: 25, the gains held for 0.25 s while the FLC runs every
+dt; ``residual``/``direct``: 2; see ``train/hyperparams/ppo.yml``).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -36,6 +37,7 @@ from quad_env.envs.batch import EPISODE_METRICS
 from quad_env.envs.vector import QuadFLCVectorEnv
 from quad_env.scenarios import PAPER_SCENARIOS, ParamRandomization, Scenario, TaskDistribution
 from quad_env.simulate import FlightLog, compute_metrics
+from quad_env.trajectory import SineSum, reference_table
 
 #: named random tasks: the env's default task, and the same with a disturbance in every episode
 TASKS: dict[str, TaskDistribution] = {
@@ -172,52 +174,61 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, float]:
 
 # a flight record for figures ---------------------------------------------------------------------
 def record_flight(contender: Contender, episode: Episode, env_kwargs: dict[str, Any] | None = None) -> FlightLog:
-    """Fly ``episode`` once in a single env and return a :class:`FlightLog` sampled every env step
-    (for the paper-style figures).  ``U`` is the applied U of the observation (after the rotor
-    lag), the only U every control mode exposes; the metrics are those of the env."""
+    """Fly ``episode`` once in a single env and return a :class:`FlightLog` sampled every ``dt``
+    (for the paper-style figures and ``quadflc fly --controller PATH``).
+
+    The env runs at decimation 1 and the policy's action is held for the contender's decimation
+    (what an env at that decimation does inside one step), so every controller's log has the
+    ``dt`` resolution.  ``U`` is the commanded U in ``direct`` mode; in ``gains``/``residual`` mode
+    the env does not expose the FLC's command, so ``U`` is the applied U of the observation (after
+    the rotor lag) and ``effort`` is the env's own (computed from the commanded U).  The env's
+    episode metrics are in ``metrics["env_metrics"]``."""
     from quad_env.envs.env import QuadFLCEnv
 
+    kw = {**dict(env_kwargs or {}), **contender.env_kwargs}
+    decimation = int(kw.pop("decimation", 1))
     env = QuadFLCEnv(scenario=resolve_task(episode.task), params=episode.params,
-                     param_randomization=episode.param_randomization, **{**dict(env_kwargs or {}), **contender.env_kwargs})
+                     param_randomization=episode.param_randomization, decimation=1, **kw)
     policy = contender.make_policy(env)
     obs, _ = env.reset(seed=episode.seed)
     cfg = env.config
-    states, refs, rates, us, angs = [env.state], [], [], [], []
-
-    def reference(o: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pos = x[[6, 8, 10]] + o[0:3]
-        psi_d = math.atan2(o[12], o[13])
-        return np.array([*pos, psi_d]), np.array([*o[20:23], o[7] + x[5]])
-
-    r, rr = reference(obs, env.state)
-    refs.append(r)
-    rates.append(rr)
+    direct = cfg.control == "direct"
+    states, us, cmds, angs = [env.state], [], [], []
     us.append(cfg.u_hover + obs[16:20] * cfg.u_scale)
     state = None
     start = True
+    action = None
+    k = 0
     terminated = truncated = False
     info: dict[str, Any] = {}
     while not (terminated or truncated):
-        action, state = policy.predict(obs, state, np.array([start]), deterministic=True)
-        obs, _, terminated, truncated, info = env.step(np.asarray(action).reshape(-1))
-        start = False
-        x = env.state
-        states.append(x)
-        r, rr = reference(obs, x)
-        refs.append(r)
-        rates.append(rr)
+        if k % decimation == 0:  # a new action every `decimation` dt steps, held in between
+            action, state = policy.predict(obs, state, np.array([start]), deterministic=True)
+            action = np.asarray(action, dtype=np.float64).reshape(-1)
+            start = False
+        obs, _, terminated, truncated, info = env.step(action)
+        k += 1
+        states.append(env.state)
         us.append(cfg.u_hover + obs[16:20] * cfg.u_scale)
+        if direct:
+            cmds.append(cfg.u_hover + np.clip(action, -1.0, 1.0) * cfg.u_scale)
         angs.append(obs[14:16].copy())
     env.close()
-    t = np.arange(len(states)) * cfg.dt_env
+    t = np.arange(len(states)) * cfg.dt
     scenario = env._batch.scenarios[0]
     u_applied = np.array(us)
+    refs = reference_table(scenario.trajectory, t)  # (x_d, y_d, z_d, psi_d) and their rates, as simulate() logs them
     log = FlightLog(
-        scenario=episode.task_name, controller=contender.name, dt=cfg.dt_env, t=t, state=np.array(states),
-        reference=np.array(refs), reference_rate=np.array(rates), U=u_applied[1:], U_applied=u_applied,
-        desired_angles=np.array(angs), disturbance=scenario.disturbance(t),
+        scenario=episode.task_name, controller=contender.name, dt=cfg.dt, t=t, state=np.array(states),
+        reference=refs[:, :4], reference_rate=refs[:, 4:], U=np.array(cmds) if direct else u_applied[1:],
+        U_applied=u_applied, desired_angles=np.array(angs), disturbance=scenario.disturbance(t),
         diverged_at=float(t[-1]) if terminated else None, disturbance_window=scenario.disturbance.active_window(),
         metrics={"hover_thrust": float(cfg.u_hover[0])},
     )
-    log.metrics = {**compute_metrics(log), "hover_thrust": float(cfg.u_hover[0]), "env_metrics": info.get("episode_metrics", {})}
+    setpoint = isinstance(scenario.trajectory, SineSum) and not np.any(scenario.trajectory.coefficients[:, 1:])
+    metrics = compute_metrics(log, 0.0, setpoint)
+    env_metrics = info.get("episode_metrics", {})
+    if not direct and "effort" in env_metrics:
+        metrics["effort"] = env_metrics["effort"]
+    log.metrics = {**metrics, "hover_thrust": float(cfg.u_hover[0]), "decimation": decimation, "env_metrics": env_metrics}
     return log

@@ -38,7 +38,8 @@ TUNING_SEED = 500_000
 
 
 def policy_actions(policy: PPOPolicy, episodes: list[Episode], shared: dict[str, Any]) -> np.ndarray:
-    """The clipped actions of ``policy`` at every step of every episode, shape (steps, 6)."""
+    """The clipped actions of ``policy`` at every step of every episode, shape (steps, 6), the policy
+    acting at its own decimation (``shared``); every step holds its action for the same time."""
     ep0 = episodes[0]
     venv = QuadFLCVectorEnv(num_envs=len(episodes), scenario=resolve_task(ep0.task), params=ep0.params,
                             param_randomization=ep0.param_randomization, control="gains", **shared)
@@ -65,6 +66,8 @@ def tune(model_path: Path, n_episodes: int = 64, out: Path | None = None, name: 
     gain_range = float(kw.get("gain_range", 4.0))
     episodes = episode_set("random", n_episodes, TUNING_SEED, param_randomization=pr)
     log_mult = np.median(policy_actions(policy, episodes, kw), axis=0) * math.log(gain_range)
+    # the fixed gain sets are scored as the comparison scores the FLC: at decimation 1
+    kw = {**kw, "decimation": 1}
     paper = FLCGains.paper()
     paper_summary = summarize(evaluate(Contender("flc-paper", {"control": "gains"}, lambda env: ZeroPolicy()), episodes, kw))
     candidates = []
@@ -102,6 +105,7 @@ def tune(model_path: Path, n_episodes: int = 64, out: Path | None = None, name: 
         "tuning_episodes": {"task": "random", "n": n_episodes, "first_seed": TUNING_SEED,
                             "param_randomization": policy.env_kwargs.get("param_randomization")},
         "env_kwargs": {k: v for k, v in kw.items() if isinstance(v, (int, float, str))},
+        "policy_decimation": int(policy.env_kwargs.get("decimation", 1)),
         "median_multipliers": dict(zip(LOOPS, np.round(np.exp(log_mult), 4).tolist())),
         "alpha": alpha,
         "alpha_multipliers": dict(zip(LOOPS, np.round(np.exp(alpha * log_mult), 4).tolist())),

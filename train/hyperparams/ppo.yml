@@ -8,31 +8,37 @@
 #   normalize                   VecNormalize (observation and reward scaling); the observation
 #                               statistics are saved in each model's metadata JSON
 #
-# Exploration is kept small (log_std_init -3 in gains/residual): per-step noise on the FLC's gains
-# of std 0.37 (log_std_init -1) makes 11 % of the random-task episodes crash on its own.
+# gains: the policy schedules the gains every 0.25 s (decimation 25; the FLC and the plant still run
+# every dt = 10 ms).  Each action's effect on the next 0.25 s of tracking error is then visible in
+# its own reward, episodes are 40 steps long, and gamma 0.92 is a horizon of about 3 s.  At
+# decimation 2 (20 ms) with gamma 0.99 and log_std_init -3, 1M steps lowered the held-out ISE by
+# only 4 % (see train/RESULTS.md); at decimation 25 with log_std_init -1.5, by about 70 %.
+# residual/direct: exploration is kept small in residual (log_std_init -3): per-step noise of std
+# 0.37 (log_std_init -1) on the FLC's gains makes 11 % of the random-task episodes crash.
 #
-# Every mode runs at decimation 2 (the policy acts every 20 ms; the FLC and the plant at dt = 10 ms),
-# so that every policy in the comparison is scored with the same metric sampling.
+# Rewards and episode metrics integrate the errors every dt inside an env step, so a policy is
+# scored with the same metric definitions whatever its decimation: the comparison evaluates each
+# controller at its own (train/evaluate.py).
 
 gains:
-  total_timesteps: 1000000
+  total_timesteps: 2000000
   num_envs: 32
   env:
-    decimation: 2
+    decimation: 25
     param_randomization: {mass_scale: [0.8, 1.2], inertia_scale: [0.8, 1.2], drag_scale: [0.5, 2.0]}
-  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.99}
+  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.92}
   ppo:
-    n_steps: 128
-    batch_size: 1024
-    n_epochs: 5
+    n_steps: 64
+    batch_size: 512
+    n_epochs: 10
     learning_rate: 3.0e-4
-    gamma: 0.99
+    gamma: 0.92
     gae_lambda: 0.95
     clip_range: 0.2
     ent_coef: 0.0
     vf_coef: 0.5
     max_grad_norm: 0.5
-    policy_kwargs: {net_arch: [64, 64], activation_fn: tanh, log_std_init: -3.0}
+    policy_kwargs: {net_arch: [64, 64], activation_fn: tanh, log_std_init: -1.5}
 
 residual:
   total_timesteps: 1000000

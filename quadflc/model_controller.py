@@ -1,0 +1,61 @@
+"""A saved PPO model (``.zip`` with its metadata ``.json``, see :mod:`train.models`) as a
+``quadflc fly --controller PATH`` controller.
+
+The model flies in a QuadFLC-v0 env of its own control mode, with the env kwargs it was trained
+with (gain range, base gains, decimation, ...), on the nominal vehicle of ``--params``.  The flight
+is recorded at the ``dt`` resolution by :func:`train.evaluate.record_flight` (an env at decimation
+1 with the policy's action held for the model's decimation, which is what an env at the model's
+decimation does inside one step), so the metrics table is computed as for the FLC and the PID.
+``U`` in the log is the commanded U in ``direct`` mode; in ``gains`` and ``residual`` mode the env
+does not expose the FLC's command, so the log holds the applied U (after the rotor lag) and the
+control effort is the env's own (computed from the commanded U).
+
+Loading a model runs pickled code (an SB3 zip is a pickle): fly only models you trust.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+#: env kwargs of the model's metadata that a flight sets itself
+_FLIGHT_KEYS = ("control", "scenario", "params", "param_randomization", "dt", "decimation", "render_mode")
+
+
+class ModelController:
+    """A trained policy with ``make_env(scenario=, params=, dt=, render_mode=)``, ``predict`` and
+    ``fly(scenario, params, dt)`` (a :class:`quad_env.simulate.FlightLog`)."""
+
+    def __init__(self, path: Path | str) -> None:
+        from train.config import env_kwargs
+        from train.models import load_model
+
+        self.path = Path(path)
+        self.policy = load_model(self.path)
+        self.mode = self.policy.mode
+        kw = env_kwargs(self.mode, self.policy.env_kwargs)
+        self.decimation = int(kw.get("decimation", 1))
+        self.env_kwargs = {k: v for k, v in kw.items() if k not in _FLIGHT_KEYS}
+        self.name = f"ppo-{self.mode} ({self.path.name})"
+
+    def make_env(self, scenario: str, params: str = "paper", dt: float = 0.01, render_mode: str | None = None,
+                 decimation: int | None = None):
+        from quad_env.envs.env import QuadFLCEnv
+
+        return QuadFLCEnv(scenario=scenario, control=self.mode, params=params, dt=dt,
+                          decimation=self.decimation if decimation is None else decimation, render_mode=render_mode,
+                          **self.env_kwargs)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        return self.policy.predict(observation, state, episode_start, deterministic=deterministic)
+
+    def fly(self, scenario: str, params: str = "paper", dt: float = 0.01):
+        """Fly ``scenario`` once (seed 0; the paper scenarios are deterministic), recorded every ``dt``
+        by :func:`train.evaluate.record_flight` (the recorder of the comparison's figures)."""
+        from train.evaluate import Contender, Episode, record_flight
+
+        contender = Contender(self.name, {"control": self.mode, "decimation": self.decimation, **self.env_kwargs},
+                              lambda env: self)
+        log = record_flight(contender, Episode(scenario, 0, params), {"dt": dt})
+        log.metrics.pop("env_metrics", None)
+        log.metrics.update(model=self.path.name, mode=self.mode)
+        return log
