@@ -214,11 +214,14 @@ def _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_
         out = cascade_law(LAW_FLC, f, mem[i, 0], mem[i, 1], first, base_gains, 0, _ONES6, _ZEROS6, mem, i, cc)
         mem[i, 0] = out[4]
         mem[i, 1] = out[5]
+    mem_prev = (mem[i, 0], mem[i, 1])
     _, sums = advance(x, mem, i, step[i] * n_sub, first, refs, 0, load_params(p, i), terms, law, base_gains, 0,
                         gu, res, ud, cc, dt, n_sub, u_hover, u_scale, limits[1])
     code = limit_code(x, i, refs, i, n_sub, limits)
     if code == CODE_NONFINITE:
         store_state(x, i, x_prev, u_prev)
+        # the cascade's desired angles too: the observation reads them (entries 14-15)
+        mem[i, 0], mem[i, 1] = mem_prev
     codes[i] = code
     observe(x, i, refs, n_sub, mem, u_hover, u_scale, obs_low, obs_high, obs)
     # reward terms (see RewardWeights): integrals over the env step at the dt resolution
