@@ -1,0 +1,322 @@
+"""Issue 6: every bad input fails at construction with a ValueError/TypeError that names the
+argument (and suggests the closest valid name for unknown names); bad actions raise or end the
+episode as documented; out-of-range finite actions are clipped.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from dataclasses import replace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from baselines.fuzzy import FLCCascade, FLCGains, sugeno_pd
+from baselines.pid import PIDBandwidths, PIDCascade
+from quad_env import ParamRandomization, PhysicalParams, QuadParams, Scenario, TaskDistribution, simulate
+from quad_env.disturbance import ConstantWind, GaussianPulse, RandomGusts
+from quad_env.dynamics import rk4_step
+from quad_env.envs.env import QuadFLCEnv
+from quad_env.envs.vector import QuadFLCVectorEnv
+from quad_env.stability import DT_REJECT, DT_STABLE_MAX, UnstableStepWarning
+from quad_env.trajectory import Ellipse, FigureEight, Helix, Mixture, RandomSetpoints, Setpoint, SineSum
+
+
+def raises(exc, *fragments: str):
+    """pytest.raises(exc) whose message contains every fragment (literally)."""
+    return pytest.raises(exc, match="(?s)" + "".join(f"(?=.*{re.escape(f)})" for f in fragments))
+
+
+# --- env kwargs -----------------------------------------------------------------------------------
+ENV_KWARGS = [
+    # (kwargs, error, fragments the message must contain)
+    ({"dt": 0.0}, ValueError, ["dt", "> 0"]),
+    ({"dt": -0.01}, ValueError, ["dt"]),
+    ({"dt": float("nan")}, ValueError, ["dt", "finite"]),
+    ({"dt": 1.5 * DT_REJECT}, ValueError, ["dt", str(DT_REJECT)]),
+    ({"dt": "0.01"}, TypeError, ["dt"]),
+    ({"scenario": "paper-stp"}, ValueError, ["scenario", "did you mean 'paper-step'"]),
+    ({"scenario": "elipse"}, ValueError, ["scenario", "paper-ellipse"]),
+    ({"scenario": 3}, TypeError, ["scenario"]),
+    ({"control": "gain"}, ValueError, ["control", "did you mean 'gains'"]),
+    ({"control": "torque"}, ValueError, ["control", "direct", "gains", "residual"]),
+    ({"decimation": 0}, ValueError, ["decimation"]),
+    ({"decimation": 1.5}, TypeError, ["decimation", "integer"]),
+    ({"decimation": True}, TypeError, ["decimation"]),
+    ({"gain_range": 1.0}, ValueError, ["gain_range", "> 1"]),
+    ({"gain_range": 0.5}, ValueError, ["gain_range"]),
+    ({"residual_scale": -0.1}, ValueError, ["residual_scale"]),
+    ({"reward_weights": {"positon": 1.0}}, ValueError, ["reward_weights", "positon", "position"]),
+    ({"reward_weights": {"effort": -1.0}}, ValueError, ["reward_weights.effort"]),
+    ({"reward_weights": [1.0, 0.1]}, TypeError, ["reward_weights"]),
+    ({"max_tilt_deg": -5.0}, ValueError, ["max_tilt_deg"]),
+    ({"max_tilt_deg": 0.0}, ValueError, ["max_tilt_deg"]),
+    ({"max_position_error": 0.0}, ValueError, ["max_position_error"]),
+    ({"max_position_error": float("inf")}, ValueError, ["max_position_error"]),
+    ({"nonfinite_action": "ignore"}, ValueError, ["nonfinite_action", "raise", "terminate"]),
+    ({"nonfinite_action": "terminat"}, ValueError, ["nonfinite_action", "did you mean 'terminate'"]),
+    ({"base_gains": np.ones((6, 2))}, ValueError, ["base_gains", "(6, 3)"]),
+    ({"base_gains": np.ones(18)}, ValueError, ["base_gains", "(6, 3)"]),
+    ({"base_gains": -np.ones((6, 3))}, ValueError, ["base_gains", "> 0"]),
+    ({"base_gains": np.zeros((6, 3))}, ValueError, ["base_gains", "> 0"]),
+    ({"base_gains": np.full((6, 3), np.nan)}, ValueError, ["base_gains", "finite"]),
+    ({"params": "papr"}, ValueError, ["params", "did you mean 'paper'"]),
+    ({"params": 5}, TypeError, ["params"]),
+    ({"param_randomization": {"mass_scale": (0.9, 1.1)}}, TypeError, ["param_randomization"]),
+    ({"disturbance": "gusts"}, TypeError, ["disturbance"]),
+    ({"motor_tau": -0.01}, ValueError, ["motor_tau"]),
+    ({"membership_reading": "x5"}, ValueError, ["membership_reading", "did you mean 'x4'"]),
+    ({"thrust_floor": 2.0}, ValueError, ["thrust_floor"]),
+    ({"render_mode": "rgb"}, ValueError, ["render_mode", "did you mean 'rgb_array'"]),
+    ({"render_mode": "ansi"}, ValueError, ["render_mode", "human", "rgb_array"]),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "error", "fragments"), ENV_KWARGS, ids=[repr(k) for k, _, _ in ENV_KWARGS])
+def test_bad_env_kwarg_raises_naming_it(kwargs, error, fragments):
+    with raises(error, *fragments):
+        QuadFLCEnv(**kwargs)
+
+
+@pytest.mark.parametrize(("kwargs", "error", "fragments"), ENV_KWARGS[::4], ids=[repr(k) for k, _, _ in ENV_KWARGS[::4]])
+def test_bad_kwarg_raises_the_same_through_gym_make_and_the_vector_env(kwargs, error, fragments):
+    if "render_mode" not in kwargs:  # the vector env does not render at all
+        with raises(error, *fragments):
+            QuadFLCVectorEnv(num_envs=2, **kwargs)
+    with raises(error, *fragments):
+        gym.make("QuadFLC-v0", **kwargs)
+
+
+def test_dt_stability_range():
+    with pytest.warns(UnstableStepWarning, match="dt"):
+        QuadFLCEnv(dt=(DT_STABLE_MAX + DT_REJECT) / 2)
+    with pytest.warns(UnstableStepWarning, match="dt"):
+        simulate("paper-step", FLCCascade(), dt=(DT_STABLE_MAX + DT_REJECT) / 2, duration=0.5)
+    with raises(ValueError, "dt"):
+        simulate("paper-step", FLCCascade(), dt=1.5 * DT_REJECT)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        QuadFLCEnv(dt=DT_STABLE_MAX)  # the edge of the stable range is silent
+        QuadFLCEnv(dt=0.001)
+
+
+@pytest.mark.parametrize(("kwargs", "fragments"), [({"num_envs": 0}, ["num_envs"]), ({"num_envs": 2, "render_mode": "rgb_array"}, ["render"])])
+def test_bad_vector_env_arguments(kwargs, fragments):
+    with raises(ValueError, *fragments):
+        QuadFLCVectorEnv(**kwargs)
+
+
+# --- parameters, presets, randomisation -----------------------------------------------------------
+@pytest.mark.parametrize(
+    ("build", "fragments"),
+    [
+        (lambda: replace(QuadParams.paper(), mass=-0.4), ["mass"]),
+        (lambda: replace(QuadParams.paper(), mass=0.0), ["mass"]),
+        (lambda: replace(QuadParams.paper(), motor_tau=-0.05), ["motor_tau"]),
+        (lambda: replace(QuadParams.paper(), a3=float("nan")), ["a3", "finite"]),
+        (lambda: replace(QuadParams.paper(), a9=float("inf")), ["a9", "finite"]),
+        (lambda: replace(QuadParams.paper(), b2=0.0), ["b2"]),
+        (lambda: replace(QuadParams.paper(), gravity=-9.81), ["gravity"]),
+        (lambda: QuadParams.preset("papr"), ["params", "did you mean 'paper'"]),
+        (lambda: PhysicalParams(mass=-1.0), ["mass"]),
+        (lambda: PhysicalParams(inertia=(1e-3, 1e-3)), ["inertia"]),
+        (lambda: PhysicalParams(inertia=(1e-3, -1e-3, 1e-3)), ["inertia[1]"]),
+        (lambda: PhysicalParams(k_fd=(0.0, -1.0, 0.0)), ["k_fd[1]"]),
+        (lambda: QuadParams.paper().perturbed(mass_scale=0.0), ["mass_scale"]),
+        (lambda: QuadParams.paper().perturbed(mass_scale=-1.0), ["mass_scale"]),
+        (lambda: QuadParams.paper().perturbed(drag_scale=-1.0), ["drag_scale"]),
+        (lambda: QuadParams.paper().perturbed(friction_scale=float("nan")), ["friction_scale"]),
+        (lambda: QuadParams.paper().perturbed(inertia_scale=(1.0, 1.0)), ["inertia_scale"]),
+        (lambda: QuadParams.paper().perturbed(inertia_scale=(1.0, -1.0, 1.0)), ["inertia_scale[1]"]),
+        (lambda: ParamRandomization(mass_scale=(-1.0, 1.0)), ["mass_scale"]),
+        (lambda: ParamRandomization(drag_scale=(2.0, 1.0)), ["drag_scale", "low <= high"]),
+        (lambda: TaskDistribution(duration=0.0), ["duration"]),
+        (lambda: TaskDistribution(disturbance_probability=1.5), ["disturbance_probability"]),
+        (lambda: TaskDistribution(gust_count=(3, 1)), ["gust_count"]),
+    ],
+)
+def test_bad_parameters_raise_naming_the_field(build, fragments):
+    with raises(ValueError, *fragments):
+        build()
+
+
+# --- trajectories, disturbances, scenarios -----------------------------------------------------------
+@pytest.mark.parametrize(
+    ("build", "error", "fragments"),
+    [
+        (lambda: Setpoint(0.0, float("nan"), 1.0, 0.0), ValueError, ["Setpoint y", "finite"]),
+        (lambda: Setpoint(0.0, 0.0, float("inf"), 0.0), ValueError, ["Setpoint z"]),
+        (lambda: Helix(radius=-1.0), ValueError, ["Helix radius"]),
+        (lambda: Ellipse(period=0.0), ValueError, ["Ellipse period"]),
+        (lambda: FigureEight(period=-2.0), ValueError, ["FigureEight period"]),
+        (lambda: SineSum(np.zeros((4, 3))), ValueError, ["coefficients", "(4, 11)"]),
+        (lambda: RandomSetpoints(x=(2.0, -2.0)), ValueError, ["RandomSetpoints x"]),
+        (lambda: Mixture(weights=(1.0, -1.0, 0.0, 0.0)), ValueError, ["Mixture weights"]),
+        (lambda: Mixture(families=()), ValueError, ["Mixture families"]),
+        (lambda: GaussianPulse(width=0.0), ValueError, ["GaussianPulse width"]),
+        (lambda: GaussianPulse(width=-1.0), ValueError, ["GaussianPulse width"]),
+        (lambda: GaussianPulse(rows=("x", "yaw")), ValueError, ["GaussianPulse row", "'yaw'", "did you mean 'y'"]),
+        (lambda: GaussianPulse(amplitude=(1.0, 2.0), rows=("x",)), ValueError, ["GaussianPulse", "amplitude"]),
+        (lambda: GaussianPulse(amplitude=float("nan")), ValueError, ["GaussianPulse", "amplitude"]),
+        (lambda: RandomGusts(t_min=5.0, t_max=1.0), ValueError, ["RandomGusts t_max", "t_min"]),
+        (lambda: RandomGusts(count=-1), ValueError, ["RandomGusts count"]),
+        (lambda: RandomGusts(width=(0.0, 1.0)), ValueError, ["RandomGusts width"]),
+        (lambda: RandomGusts(rows=("q",)), ValueError, ["RandomGusts row", "'q'"]),
+        (lambda: ConstantWind(start=2.0, end=1.0), ValueError, ["ConstantWind end"]),
+        (lambda: Scenario("s", Setpoint(0, 0, 1, 0), np.zeros(11)), ValueError, ["initial_state", "(12,)"]),
+        (lambda: Scenario("s", Setpoint(0, 0, 1, 0), duration=-1.0), ValueError, ["duration"]),
+        (lambda: Scenario("s", "helix"), TypeError, ["trajectory"]),
+        (lambda: Scenario("s", Setpoint(0, 0, 1, 0), disturbance="pulse"), TypeError, ["disturbance"]),
+    ],
+)
+def test_bad_trajectory_disturbance_scenario_arguments(build, error, fragments):
+    with raises(error, *fragments):
+        build()
+
+
+# --- controllers ------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("build", "error", "fragments"),
+    [
+        (lambda: FLCCascade(np.ones((6, 2))), ValueError, ["gains", "(6, 3)"]),
+        (lambda: FLCCascade(-np.ones((6, 3))), ValueError, ["gain", "> 0"]),
+        (lambda: FLCCascade(np.zeros((6, 3))), ValueError, ["gain", "> 0"]),
+        (lambda: FLCCascade(np.full((6, 3), np.inf)), ValueError, ["gains", "finite"]),
+        (lambda: FLCCascade("papr"), ValueError, ["gain set", "did you mean 'paper'"]),
+        (lambda: FLCCascade(reading="x3"), ValueError, ["reading", "did you mean 'x4'"]),
+        (lambda: FLCCascade(thrust_floor=1.5), ValueError, ["thrust_floor"]),
+        (lambda: FLCCascade(tilt_limit_deg=0.0), ValueError, ["tilt_limit_deg"]),
+        (lambda: FLCCascade(mass=-0.4), ValueError, ["mass"]),
+        (lambda: FLCGains.from_array(np.full((6, 3), np.nan)), ValueError, ["gain set", "finite"]),
+        (lambda: FLCGains.from_array(np.ones((5, 3))), ValueError, ["gain set", "(6, 3)"]),
+        (lambda: FLCGains.paper().with_output_scales(np.ones(5)), ValueError, ["scales", "(6,)"]),
+        (lambda: FLCGains.paper().with_output_scales(-np.ones(6)), ValueError, ["gain", "> 0"]),
+        (lambda: sugeno_pd(0.0, 0.0, reading="x2"), ValueError, ["reading"]),
+        (lambda: PIDBandwidths(position=-1.0), ValueError, ["PIDBandwidths position"]),
+        (lambda: PIDCascade(tilt_limit_deg=100.0), ValueError, ["tilt_limit_deg"]),
+        (lambda: PIDCascade(integral_limit=0.0), ValueError, ["integral_limit"]),
+        (lambda: PIDCascade(mass=float("nan")), ValueError, ["mass"]),
+        (lambda: simulate("paper-stp", FLCCascade()), ValueError, ["scenario", "did you mean 'paper-step'"]),
+        (lambda: simulate("paper-step", object()), TypeError, ["controller"]),
+        (lambda: simulate("paper-step", FLCCascade(), dt=0.0), ValueError, ["dt"]),
+        (lambda: simulate("paper-step", FLCCascade(), duration=-1.0), ValueError, ["duration"]),
+        (lambda: rk4_step(np.zeros(11), np.zeros(4), 0.01, QuadParams.paper()), ValueError, ["state"]),
+        (lambda: rk4_step(np.zeros(12), np.zeros(3), 0.01, QuadParams.paper()), ValueError, ["U"]),
+        (lambda: rk4_step(np.zeros(12), np.zeros(4), 0.0, QuadParams.paper()), ValueError, ["dt"]),
+    ],
+)
+def test_bad_controller_and_simulation_arguments(build, error, fragments):
+    with raises(error, *fragments):
+        build()
+
+
+# --- actions ----------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("control", "shape"),
+    [("gains", (5,)), ("gains", (4,)), ("gains", (7,)), ("gains", (2, 6)), ("gains", (2, 3)), ("gains", ()),
+     ("residual", (4,)), ("direct", (6,)), ("direct", (2, 2)), ("direct", (4, 1))],
+)
+def test_wrong_action_shape_raises(control, shape):
+    env = QuadFLCEnv(control=control)
+    env.reset(seed=0)
+    with raises(ValueError, "action", "shape", str(shape)):
+        env.step(np.zeros(shape, dtype=np.float32))
+
+
+@pytest.mark.parametrize("shape", [(3, 6), (2, 4), (12,), (4, 3), (1, 6), (6,)])
+def test_wrong_batch_action_shape_raises(shape):
+    venv = QuadFLCVectorEnv(num_envs=2, control="gains")
+    venv.reset(seed=0)
+    with raises(ValueError, "actions", "shape", str(shape)):
+        venv.step(np.zeros(shape))
+
+
+def test_non_numeric_action_raises_naming_it():
+    env = QuadFLCEnv()
+    env.reset(seed=0)
+    with pytest.raises((TypeError, ValueError), match="action"):
+        env.step("up")
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_action_raises_by_default(bad):
+    env = QuadFLCEnv(scenario="paper-step")
+    env.reset(seed=0)
+    action = np.zeros(6)
+    action[4] = bad
+    with raises(ValueError, "action", "finite", "nonfinite_action"):
+        env.step(action)
+    # nothing happened: the episode continues from where it was
+    obs, reward, terminated, truncated, info = env.step(np.zeros(6))
+    assert not terminated and info["t"] == pytest.approx(0.01)
+
+
+@pytest.mark.parametrize("control", ["gains", "residual", "direct"])
+def test_non_finite_action_terminates_under_the_option(control):
+    env = QuadFLCEnv(scenario="paper-step", control=control, nonfinite_action="terminate")
+    env.reset(seed=0)
+    n_act = env.action_space.shape[0]
+    for _ in range(10):
+        env.step(np.zeros(n_act))
+    action = np.zeros(n_act)
+    action[0] = np.nan
+    obs, reward, terminated, truncated, info = env.step(action)
+    assert terminated and not truncated
+    assert info["termination_reason"] == "non_finite_action"
+    assert np.all(np.isfinite(obs)) and math.isfinite(reward)
+    assert all(math.isfinite(v) for v in info["episode_metrics"].values())
+    # the documented termination cost: the position error at its limit for the remaining time
+    assert reward == pytest.approx(-(5.0**2) * (20.0 - info["t"]), rel=1e-12)
+    with pytest.raises(RuntimeError):
+        env.step(np.zeros(n_act))
+
+
+@pytest.mark.parametrize("control", ["gains", "residual", "direct"])
+def test_out_of_range_finite_actions_are_clipped(control):
+    n_act = 4 if control == "direct" else 6
+    rng = np.random.default_rng(0)
+    wild = QuadFLCEnv(scenario="paper-helix", control=control)
+    tame = QuadFLCEnv(scenario="paper-helix", control=control)
+    wild.reset(seed=0)
+    tame.reset(seed=0)
+    for k in range(100):
+        action = rng.normal(0.0, 0.3, n_act) * (1e6 if k % 10 == 0 else 3.0)
+        action[k % n_act] = [1e300, -1e300, 2.0, -1.5][k % 4]
+        out_wild = wild.step(action)
+        out_tame = tame.step(np.clip(action, -1.0, 1.0))
+        assert out_wild[0].tobytes() == out_tame[0].tobytes(), k
+        assert out_wild[1:] == out_tame[1:], k
+        if out_wild[2] or out_wild[3]:
+            break
+
+
+def test_step_before_reset_raises():
+    with raises(RuntimeError, "reset"):
+        QuadFLCEnv().step(np.zeros(6))
+    with raises(RuntimeError, "reset"):
+        QuadFLCVectorEnv(num_envs=2).step(np.zeros((2, 6)))
+
+
+@pytest.mark.parametrize(
+    ("options", "error", "fragments"),
+    [
+        ({"scenrio": "paper-step"}, ValueError, ["scenrio"]),
+        ({"initial_state": [0.0] * 11}, ValueError, ["initial_state", "12"]),
+        ({"initial_state": [0.0] * 11 + [float("nan")]}, ValueError, ["initial_state", "finite"]),
+        ({"scenario": "paper-stp"}, ValueError, ["scenario", "did you mean 'paper-step'"]),
+        ({"params": "papr"}, ValueError, ["params", "did you mean 'paper'"]),
+    ],
+)
+def test_bad_reset_options(options, error, fragments):
+    with raises(error, *fragments):
+        QuadFLCEnv().reset(seed=0, options=options)
+    with raises(error, *fragments):
+        QuadFLCVectorEnv(num_envs=2).reset(seed=0, options=options)
+
+
+def test_bad_vector_seeds():
+    with raises(ValueError, "seed", "2"):
+        QuadFLCVectorEnv(num_envs=2).reset(seed=[1, 2, 3])

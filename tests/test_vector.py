@@ -1,0 +1,219 @@
+"""QuadFLCVectorEnv: env i of a vector env seeded s is the single env seeded s + i, step for step
+(next-step autoreset included), one bad env does not spoil the others, and info follows
+gymnasium's vector conventions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quad_env import ParamRandomization, TaskDistribution
+from quad_env.core import PARALLEL_MIN
+from quad_env.envs.batch import EPISODE_METRICS, REWARD_TERMS
+from quad_env.envs.env import QuadFLCEnv
+from quad_env.envs.vector import QuadFLCVectorEnv
+
+#: one-second episodes, so that several autoresets happen within a few hundred steps
+SHORT_TASK = TaskDistribution(duration=1.0)
+
+
+def lockstep(n: int, n_steps: int, seed: int, kwargs: dict, action_scale: float = 1.0, check=None) -> dict:
+    """Step QuadFLCVectorEnv(n) and single envs (for the indices ``check``, default all) with the
+    same actions and compare bit for bit.
+
+    NEXT_STEP autoreset: on the step after env i's episode ended, the vector env resets env i
+    (ignoring its action) and returns the first observation with reward 0 and both flags False;
+    the single env is reset by hand at that point.  Returns counts of what happened."""
+    venv = QuadFLCVectorEnv(num_envs=n, **kwargs)
+    check = list(range(n)) if check is None else list(check)
+    envs = {i: QuadFLCEnv(**kwargs) for i in check}
+    v_obs, _ = venv.reset(seed=seed)
+    for i, env in envs.items():
+        obs, _ = env.reset(seed=seed + i)
+        assert obs.tobytes() == v_obs[i].tobytes(), f"env {i} differs after reset"
+    rng = np.random.default_rng(seed)
+    ended = np.zeros(n, dtype=bool)
+    counts = {"terminated": 0, "truncated": 0, "autoresets": 0}
+    for k in range(n_steps):
+        actions = (action_scale * rng.uniform(-1, 1, venv.action_space.shape)).astype(np.float32)
+        v_obs, v_rew, v_term, v_trunc, v_info = venv.step(actions)
+        for i, env in envs.items():
+            if ended[i]:
+                obs, _ = env.reset()
+                rew, term, trunc, info = 0.0, False, False, {}
+                counts["autoresets"] += 1
+            else:
+                obs, rew, term, trunc, info = env.step(actions[i])
+            where = f"env {i}, step {k}"
+            assert obs.tobytes() == v_obs[i].tobytes(), where
+            assert rew == v_rew[i] or (rew == 0.0 and v_rew[i] == 0.0), where
+            assert (term, trunc) == (bool(v_term[i]), bool(v_trunc[i])), where
+            if term:
+                assert v_info["termination_reason"][i] == info["termination_reason"], where
+            if term or trunc:
+                for key, value in info["episode_metrics"].items():
+                    assert v_info[f"_{key}"][i] and v_info[key][i] == value, (where, key)
+            ended[i] = term or trunc
+        counts["terminated"] += int(v_term[check].sum())
+        counts["truncated"] += int(v_trunc[check].sum())
+    return counts
+
+
+def test_vector_env_equals_single_envs_in_lockstep():
+    kwargs = dict(scenario=SHORT_TASK, control="gains", param_randomization=ParamRandomization())
+    counts = lockstep(4, 400, seed=11, kwargs=kwargs)
+    # the run covers both ways an episode ends and the autoresets that follow
+    assert counts["terminated"] >= 1 and counts["truncated"] >= 4 and counts["autoresets"] >= 8
+
+
+@pytest.mark.parametrize("control", ["residual", "direct"])
+def test_vector_env_equals_single_envs_in_lockstep_other_modes(control):
+    kwargs = dict(scenario=SHORT_TASK, control=control, decimation=2)
+    counts = lockstep(3, 200, seed=5, kwargs=kwargs, action_scale=0.3)
+    assert counts["autoresets"] >= 3
+
+
+def test_parallel_kernel_equals_single_envs_in_lockstep():
+    # from PARALLEL_MIN envs on, the vector env steps with the multi-threaded kernel; the single
+    # env uses the serial one: the two must agree bit for bit (checked on every 15th env)
+    n = PARALLEL_MIN
+    kwargs = dict(scenario=TaskDistribution(duration=0.5), control="gains", param_randomization=ParamRandomization())
+    counts = lockstep(n, 80, seed=100, kwargs=kwargs, check=[*range(0, n, 15), n - 1])
+    assert counts["terminated"] >= 1 and counts["truncated"] >= 1 and counts["autoresets"] >= 2
+
+
+def test_list_of_seeds_seeds_each_env():
+    venv = QuadFLCVectorEnv(num_envs=3)
+    obs, _ = venv.reset(seed=[10, 20, 30])
+    for i, s in enumerate((10, 20, 30)):
+        single, _ = QuadFLCEnv().reset(seed=s)
+        assert obs[i].tobytes() == single.tobytes()
+    again, _ = venv.reset(seed=10)  # an int seeds env i with 10 + i
+    assert again[0].tobytes() == obs[0].tobytes()
+    assert again[1].tobytes() == QuadFLCEnv().reset(seed=11)[0].tobytes()
+
+
+# --- one env driven to divergence inside a batch -------------------------------------------------
+def fly_with_bad_env(kwargs: dict, actions: np.ndarray, seed: int, bad: int = 2) -> list[tuple]:
+    """A 4-env batch whose env ``bad`` is driven by ``actions[:, bad]`` (bad at some steps),
+    against a 3-env batch of the other envs alone (same seeds, same actions) and a single env for
+    the bad one.  Every step: the others are bit-identical to the batch without the bad env, the
+    bad env to its single env, and everything is finite.  Returns the bad env's (obs, reward,
+    terminated, info) per step."""
+    keep = [i for i in range(4) if i != bad]
+    full = QuadFLCVectorEnv(num_envs=4, **kwargs)
+    alone = QuadFLCVectorEnv(num_envs=3, **kwargs)
+    single = QuadFLCEnv(**kwargs)
+    f_obs, _ = full.reset(seed=seed)
+    a_obs, _ = alone.reset(seed=[seed + i for i in keep])
+    s_obs, _ = single.reset(seed=seed + bad)
+    np.testing.assert_array_equal(f_obs[keep], a_obs)
+    np.testing.assert_array_equal(f_obs[bad], s_obs)
+    out = []
+    single_ended = False
+    for k, a in enumerate(actions):
+        f_obs, f_rew, f_term, f_trunc, f_info = full.step(a)
+        a_obs, a_rew, a_term, a_trunc, _ = alone.step(a[keep])
+        assert f_obs[keep].tobytes() == a_obs.tobytes(), k
+        assert f_rew[keep].tobytes() == a_rew.tobytes(), k
+        np.testing.assert_array_equal(f_term[keep], a_term)
+        np.testing.assert_array_equal(f_trunc[keep], a_trunc)
+        if single_ended:
+            s_obs, _ = single.reset()
+            s_rew, s_term, s_trunc, s_info = 0.0, False, False, {}
+        else:
+            s_obs, s_rew, s_term, s_trunc, s_info = single.step(a[bad])
+        single_ended = s_term or s_trunc
+        assert f_obs[bad].tobytes() == s_obs.tobytes(), k
+        assert (float(f_rew[bad]), bool(f_term[bad]), bool(f_trunc[bad])) == (s_rew, s_term, s_trunc), k
+        assert np.all(np.isfinite(f_obs)) and np.all(np.isfinite(f_rew))
+        for key, value in f_info.items():
+            if not key.startswith("_") and key != "termination_reason":
+                assert np.all(np.isfinite(value)), (k, key)
+        out.append((f_obs[bad].copy(), float(f_rew[bad]), bool(f_term[bad]), f_info))
+    return out
+
+
+def test_nan_action_terminates_only_that_env():
+    kwargs = dict(scenario=SHORT_TASK, control="gains", nonfinite_action="terminate")
+    rng = np.random.default_rng(0)
+    actions = 0.3 * rng.uniform(-1, 1, (150, 4, 6))
+    actions[10, 2] = np.nan
+    actions[90, 2, 4] = -np.inf  # again, in its next episode
+    out = fly_with_bad_env(kwargs, actions, seed=40)
+    for k in (10, 90):
+        obs, reward, terminated, info = out[k]
+        assert terminated, k
+        assert info["_termination_reason"][2] and info["termination_reason"][2] == "non_finite_action"
+        assert info["_termination_reason"].sum() == 1
+        assert math.isfinite(reward) and reward < 0.0
+        # the env does not move on a non-finite action: same state, same observation
+        assert obs.tobytes() == out[k - 1][0].tobytes()
+        # next-step autoreset: a fresh first observation, reward 0
+        assert not out[k + 1][2] and out[k + 1][1] == 0.0
+
+
+def test_nan_action_in_a_batch_raises_by_default_naming_the_env():
+    venv = QuadFLCVectorEnv(num_envs=4, scenario=SHORT_TASK)
+    venv.reset(seed=0)
+    actions = np.zeros((4, 6))
+    actions[2, 3] = np.inf
+    with pytest.raises(ValueError, match=r"actions.*\[2\]"):
+        venv.step(actions)
+
+
+@pytest.mark.parametrize("bad_action", [[-1.0, 1.0, -1.0, 1.0], [1e6, 1e6, -1e6, 1e300]], ids=["extreme", "huge"])
+def test_extreme_finite_action_terminates_only_that_env(bad_action):
+    # direct mode, held for a while: the vehicle flips or falls, the others fly on
+    rng = np.random.default_rng(1)
+    actions = 0.1 * rng.uniform(-1, 1, (120, 4, 4))
+    actions[:60, 2] = bad_action
+    out = fly_with_bad_env(dict(scenario=SHORT_TASK, control="direct"), actions, seed=3)
+    reasons = [info["termination_reason"][2] for _, _, terminated, info in out[:60] if terminated]
+    assert reasons and set(reasons) <= {"tilt_limit", "position_error_limit", "non_finite_state"}
+
+
+def test_non_finite_state_inside_a_batch_keeps_every_observation_finite():
+    # found by hypothesis: a yaw residual held at its extremes spins env 1 up (the printed
+    # a8 dpsi^2 friction accelerates a negative yaw rate) until its state overflows; the state is
+    # rolled back, and so must be the cascade's desired angles (observation 14-15)
+    kwargs = dict(control="residual", scenario="random", dt=0.015005068809992124, decimation=5, residual_scale=1.5,
+                  max_tilt_deg=6.0, max_position_error=1.0)
+    actions = np.zeros((16, 4, 6))
+    actions[7, 1, 3], actions[8:10, 1, 3], actions[10, 1, 3] = 1.0, -1.0, -1e6
+    out = fly_with_bad_env(kwargs, actions, seed=0, bad=1)
+    reasons = [info["termination_reason"][1] for _, _, terminated, info in out if terminated]
+    assert "non_finite_state" in reasons
+
+
+# --- info ---------------------------------------------------------------------------------------
+def test_info_arrays_have_their_masks():
+    n = 4
+    venv = QuadFLCVectorEnv(num_envs=n, scenario=TaskDistribution(duration=0.2), control="gains")
+    venv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    saw_end = False
+    for _ in range(60):
+        obs, reward, terminated, truncated, info = venv.step(rng.uniform(-1, 1, (n, 6)))
+        for key, value in info.items():
+            if key.startswith("_"):
+                continue
+            mask = info[f"_{key}"]
+            assert isinstance(value, np.ndarray) and value.shape == (n,), key
+            assert isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,), key
+        for key in ("t", *REWARD_TERMS):
+            assert info[f"_{key}"].all()
+        np.testing.assert_allclose(reward, sum(info[k] for k in REWARD_TERMS), rtol=1e-12, atol=1e-15)
+        done = terminated | truncated
+        if done.any():
+            saw_end = True
+            for key in EPISODE_METRICS:
+                np.testing.assert_array_equal(info[f"_{key}"], done)
+            np.testing.assert_array_equal(info["_termination_reason"], terminated)
+            assert np.all(np.isfinite(info["duration"][done])) and np.all(info["duration"][done] > 0)
+        else:
+            assert "termination_reason" not in info and "ise_x" not in info
+    assert saw_end
