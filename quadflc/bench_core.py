@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import shutil
@@ -76,96 +75,37 @@ def rollout_args(scenario_name: str = SCENARIO, dt: float = DT) -> tuple:
 
 class EnvBench:
     """N envs flying the paper ellipse in gains mode with zero action (the paper FLC, unscaled),
-    one substep per env step, no disturbance (term tables padded with kind -1)."""
+    one substep per env step, no disturbance: the env's own batch (``EnvBatch.step``, one call
+    of the compiled core for all N envs, no autoreset), timed step by step."""
 
     def __init__(self, n: int, steps: int, dt: float = DT) -> None:
-        import inspect
-
         import numpy as np
 
-        from quad_env import QuadParams, get_scenario
-        from quad_env.cascade import LAW_FLC, PAPER_FLC_GAINS, CascadeSpec
-        from quad_env.core import MODE_GAINS, OBS_SIZE, default_u_scale, env_step_kernel
-        from quad_env.disturbance import KIND_NONE, TERM_SIZE
-        from quad_env.dynamics import LAG_STATE_SIZE
-        from quad_env.simulate import DEFAULT_DIVERGENCE_LIMITS
-        from quad_env.trajectory import AXIS_COEFFS, reference_table
+        from quad_env.disturbance import NoDisturbance
+        from quad_env.envs.vector import QuadFLCVectorEnv
 
-        sc = get_scenario("paper-ellipse")
-        qp = QuadParams.paper()
         self.n, self.steps = n, steps
-        self.table = reference_table(sc.trajectory, np.arange(steps + 1) * dt)  # (steps + 1, 8)
-        u_hover = np.array([qp.hover_thrust, 0.0, 0.0, 0.0])
-        self.x0 = np.zeros((n, LAG_STATE_SIZE))
-        self.x0[:, :12] = sc.initial_state
-        self.x0[:, 12:] = u_hover
-        terms = np.zeros((n, 1, TERM_SIZE))
-        terms[:, :, 0] = KIND_NONE
-        # every argument the env kernel has taken, by name (it has grown while the env was built);
-        # the references are filled here before each step, and by the kernel itself from the
-        # SineSum coefficients when it takes them
-        a = {
-            "x": self.x0.copy(),
-            "mem": np.zeros((n, 8)),
-            "step": np.zeros(n, dtype=np.int64),
-            "n_steps": np.full(n, 10**9, dtype=np.int64),
-            "coefs": np.ascontiguousarray(np.broadcast_to(sc.trajectory.coefficients, (n, 4, AXIS_COEFFS))),
-            "custom": np.zeros(n, dtype=np.bool_),
-            "refs": np.zeros((n, 2, 8)),
-            "p": np.tile(qp.to_array(), (n, 1)),
-            "terms": terms,
-            "base_gains": np.ascontiguousarray(PAPER_FLC_GAINS[None]),  # one gain set for all envs
-            "action": np.zeros((n, 6)),
-            "prev_action": np.zeros((n, 6)),
-            "mode": MODE_GAINS,
-            "cc": CascadeSpec(LAW_FLC, PAPER_FLC_GAINS, qp.mass).constants(dt),
-            "dt": dt,
-            "n_sub": 1,
-            "u_hover": u_hover,
-            "u_scale": default_u_scale(),
-            "residual_scale": 0.5,
-            "log_gain_range": math.log(4.0),
-            "limits": np.array(DEFAULT_DIVERGENCE_LIMITS),
-            "obs_low": np.full(OBS_SIZE, -np.inf),
-            "obs_high": np.full(OBS_SIZE, np.inf),
-            "weights": np.array([1.0, 0.1, 0.01, 0.01, 1.0]),  # position, yaw, effort, smoothness, termination
-            "obs": np.zeros((n, OBS_SIZE)),
-            "costs": np.zeros((n, 4)),
-            "reward": np.zeros(n),
-            "reward_terms": np.zeros((n, 5)),
-            "codes": np.zeros(n, dtype=np.int64),
-            "acc": np.zeros((n, 7)),
-        }
-        names = list(inspect.signature(env_step_kernel.py_func).parameters)
-        unknown = [k for k in names if k not in a]
-        if unknown:
-            raise RuntimeError(f"env_step_kernel takes {unknown}, which this benchmark does not build; update EnvBench")
-        self.a = a
-        self.args = [a[k] for k in names]
-        self.kernel = env_step_kernel
+        self.venv = QuadFLCVectorEnv(num_envs=n, scenario="paper-ellipse", disturbance=NoDisturbance(), dt=dt)
+        self.batch = self.venv._batch
+        self.action = np.zeros((n, 6))
 
     def reset(self) -> None:
-        self.a["x"][:] = self.x0
-        self.a["mem"][:] = 0.0
-        self.a["acc"][:] = 0.0
-
-    def call(self, k: int) -> float:
-        """Env step k for all N envs; returns the kernel's wall time (s)."""
-        self.a["step"][:] = k
-        self.a["refs"][:, 0] = self.table[k]
-        self.a["refs"][:, 1] = self.table[k + 1]
-        t0 = time.perf_counter()
-        self.kernel(*self.args)
-        return time.perf_counter() - t0
+        self.venv.reset(seed=0)
 
     def run(self) -> float:
-        """One repetition: reset, then ``steps`` env steps; the summed kernel time (s)."""
+        """One repetition: reset, then ``steps`` env steps; the summed step time (s)."""
         self.reset()
-        return sum(self.call(k) for k in range(self.steps))
+        total = 0.0
+        for _ in range(self.steps):
+            a = self.action.copy()  # the core clips actions in place
+            t0 = time.perf_counter()
+            self.batch.step(a)
+            total += time.perf_counter() - t0
+        return total
 
     @property
     def codes(self):
-        return self.a["codes"]
+        return self.batch.codes
 
 
 # --- (a) compilation, in subprocesses --------------------------------------------------------
@@ -275,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
             assert (bench.codes == 0).all(), "the benchmark flight left the limits"
             results[n] = n * steps / t
         for n in BATCH_SIZES:
-            label = f"env_step_kernel (FLC + RK4), N = {n}: median of {env_reps} x {steps} steps"
+            label = f"batched FLC + RK4 env step (core), N = {n}: median of {env_reps} x {steps} steps"
             value = f"{results[n] / 1e6:.2f} M env-steps/s"
             if n == REQUIRED_N:
                 rows.append((label, value, f">= {REQUIRED_STEPS_PER_S / 1e6:g} M/s", _status(results[n] >= REQUIRED_STEPS_PER_S)))

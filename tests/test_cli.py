@@ -149,7 +149,7 @@ def test_bench_quick_prints_both_tables():
     assert result.returncode in (0, 1), result.stderr  # 1: a requirement not met on this machine right now
     out = result.stdout
     assert "## Core speed" in out and "## Env throughput" in out
-    assert "env_step_kernel (FLC + RK4), N = 4096" in out
+    assert "batched FLC + RK4 env step (core), N = 4096" in out
     assert "single env, gym.make, random actions" in out and "CartPole-v1" in out
     assert "Traceback" not in result.stderr
 

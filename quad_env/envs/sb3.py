@@ -17,6 +17,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
@@ -28,7 +29,10 @@ class QuadFLCSB3VecEnv(VecEnv):
 
     def __init__(self, num_envs: int = 16, **kwargs: Any) -> None:
         self.venv = QuadFLCVectorEnv(num_envs=num_envs, **kwargs)
-        super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        space = self.venv.single_observation_space
+        # SB3 trains in float32: the adapter hands out float32 observations, and says so
+        obs_space = gym.spaces.Box(space.low.astype(np.float32), space.high.astype(np.float32), dtype=np.float32)
+        super().__init__(num_envs, obs_space, self.venv.single_action_space)
         self._actions: np.ndarray | None = None
         self._ep_return = np.zeros(num_envs)
         self._ep_length = np.zeros(num_envs, dtype=np.int64)
