@@ -169,3 +169,17 @@ def test_paper_writes_figures_and_metrics(tmp_path):
     assert [r["scenario"] for r in rows] == list(PAPER_SCENARIOS)
     assert all(math.isfinite(float(r["rmse_position"])) for r in rows)
     assert rows[0]["settling_time_x"] != "" and rows[1]["settling_time_x"] == ""  # set-point metrics only for the step
+
+
+@pytest.mark.slow
+def test_compare_tiny_budget_writes_the_tables(tmp_path):
+    out = tmp_path / "cmp"
+    result = run_cli("compare", "--out", str(out), "--episodes", "2", "--no-figures")
+    assert result.returncode == 0, result.stderr
+    table = (out / "comparison.md").read_text()
+    for contender in ("flc-paper", "flc-tuned", "pid", "ppo-gains", "ppo-residual", "ppo-direct"):
+        assert contender in table and contender in result.stdout
+    with (out / "comparison.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["set"] for r in rows} >= {"paper-step", "random", "random-disturbed"}
+    assert all(math.isfinite(float(r["ise_position_mean"])) for r in rows if r["contender"] == "flc-paper")
