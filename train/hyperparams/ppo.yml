@@ -13,6 +13,10 @@
 # its own reward, episodes are 40 steps long, and gamma 0.92 is a horizon of about 3 s.  At
 # decimation 2 (20 ms) with gamma 0.99 and log_std_init -3, 1M steps lowered the held-out ISE by
 # only 4 % (see train/RESULTS.md); at decimation 25 with log_std_init -1.5, by about 70 %.
+# A crash costs 5x the default termination penalty (5 x the cost of the position error staying at
+# its 5 m limit for the rest of the episode): with the default weight the policy's high x/y gains
+# crashed 1.5 % of the held-out disturbed episodes (paper FLC 0 %); with 5x, none of the 200
+# validation (seeds 4000000+) or comparison episodes, for a smaller ISE gain (see train/RESULTS.md).
 # residual/direct: exploration is kept small in residual (log_std_init -3): per-step noise of std
 # 0.37 (log_std_init -1) on the FLC's gains makes 11 % of the random-task episodes crash.
 #
@@ -26,6 +30,7 @@ gains:
   env:
     decimation: 25
     param_randomization: {mass_scale: [0.8, 1.2], inertia_scale: [0.8, 1.2], drag_scale: [0.5, 2.0]}
+    reward_weights: {termination: 5.0}
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.92}
   ppo:
     n_steps: 64
