@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from quad_env.dynamics import FASTMATH, sincos
+from quad_env.dynamics import FASTMATH
 
 LOOPS = ("z", "roll", "pitch", "yaw", "x", "y")
 LAW_FLC = 0
@@ -123,7 +123,7 @@ def cascade_law(law, f, prev_phi_d, prev_theta_d, first, gains, g, gu, res, mem,
     v_y = _law(law, 5, ey, evy, gains, g, gu[5], res[5], mem, i, cc)
     # altitude with gravity compensation; the tilt factor is floored at 0.1 (84 deg) so that it
     # stays finite when the vehicle is on its side
-    tilt = max(sincos(phi)[1] * sincos(theta)[1], 0.1)
+    tilt = max(math.cos(phi) * math.cos(theta), 0.1)
     u1 = m * (cc[CC_GRAVITY] + v_z) / tilt
     # the thrust that converts desired accelerations into Eq. 5's virtual inputs, floored so the
     # inversion stays defined when the altitude loop asks for (near) zero thrust
@@ -156,7 +156,7 @@ def error_features(x, refs, i, j):
     """The cascade's inputs from a 12-state tuple and the reference ``refs[i, j]`` =
     ``[x_d, y_d, z_d, psi_d, dx_d, dy_d, dz_d, dpsi_d]`` (errors are X_d - X)."""
     psi_d = refs[i, j, 3]
-    spd, cpd = sincos(psi_d)
+    spd, cpd = math.sin(psi_d), math.cos(psi_d)
     return (
         refs[i, j, 0] - x[6], refs[i, j, 1] - x[8], refs[i, j, 2] - x[10],
         refs[i, j, 4] - x[7], refs[i, j, 5] - x[9], refs[i, j, 6] - x[11],

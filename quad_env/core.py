@@ -17,7 +17,7 @@ import numba as nb
 import numpy as np
 
 from quad_env.cascade import _ONES6, _ZEROS6, LAW_FLC, LAW_NONE, PAPER_FLC_GAINS, cascade_law, error_features, wrap_angle
-from quad_env.dynamics import FASTMATH, load_applied, load_params, load_state, rk4_lag_step, sincos, store_state
+from quad_env.dynamics import FASTMATH, load_applied, load_params, load_state, rk4_lag_step, store_state
 from quad_env.params import QuadParams
 
 MODE_GAINS = 0
@@ -83,7 +83,7 @@ def advance(x, mem, i, n0, first, refs, r0, p, terms, law, gains, g, gu, res, ud
         spsi += epsi * epsi
         scap += min(e2, cap2)
         sabs += math.sqrt(e2)
-        min_cos = min(min_cos, sincos(xn[0])[1] * sincos(xn[2])[1])
+        min_cos = min(min_cos, math.cos(xn[0]) * math.cos(xn[2]))
     return uc, (effort, sx, sy, sz, spsi, scap, sabs, min_cos)
 
 
@@ -309,9 +309,9 @@ def sine_sum_row(coefs, i, step, n_sub, dt, out):
                 amp = coefs[i, a, 2 + 3 * k]
                 if amp != 0.0:
                     w = coefs[i, a, 3 + 3 * k]
-                    sn, cs = sincos(w * t + coefs[i, a, 4 + 3 * k])
-                    v += amp * sn
-                    r += amp * w * cs
+                    ph = w * t + coefs[i, a, 4 + 3 * k]
+                    v += amp * math.sin(ph)
+                    r += amp * w * math.cos(ph)
             out[i, j, a] = v
             out[i, j, 4 + a] = r
 

@@ -30,42 +30,12 @@ STATE_NAMES = ("phi", "dphi", "theta", "dtheta", "psi", "dpsi", "x", "dx", "y", 
 STATE_SIZE = 12
 LAG_STATE_SIZE = 16  # the 12 states of Eq. 10, then the applied U1..U4 (the rotor-lag states)
 
-#: fastmath flags that keep IEEE NaN/inf semantics (the divergence checks rely on them) and give
-#: the same result in every caller: fused multiply-add, reciprocal, no signed zeros
+#: fastmath flags that keep IEEE NaN/inf semantics (the divergence checks rely on them): fused
+#: multiply-add, reciprocal, no signed zeros.  Contraction can differ in the last bit between
+#: two call sites of one function (sugeno_pd on a scalar and on an array); the envs and
+#: simulate() run the same compiled kernels, so they agree exactly.
 FASTMATH = {"contract", "arcp", "nsz"}
 _jit = nb.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-
-# sin and cos together, several times faster than two libm calls (the hot loops evaluate 15 of
-# these per vehicle step): Cody-Waite reduction by pi/2 and fdlibm's kernel polynomials; within
-# an ulp of libm for |x| < 1e5 (tests/test_dynamics.py), libm beyond.
-_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
-_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
-_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
-_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
-_PIO2_HI, _PIO2_LO = 1.57079632673412561417e00, 6.07710050650619224932e-11
-_TWO_OVER_PI = 6.36619772367581382433e-01
-
-
-@_jit
-def sincos(x):
-    """(sin x, cos x)."""
-    if not abs(x) < 1e5:  # also NaN and inf
-        return math.sin(x), math.cos(x)
-    n = math.floor(x * _TWO_OVER_PI + 0.5)
-    r = (x - n * _PIO2_HI) - n * _PIO2_LO
-    z = r * r
-    sn = r + r * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
-    cs = 1.0 - 0.5 * z + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
-    q = int(n) & 3
-    if q == 0:
-        return sn, cs
-    if q == 1:
-        return cs, -sn
-    if q == 2:
-        return -sn, -cs
-    return -cs, sn
-
-
 
 
 @_jit
@@ -142,9 +112,9 @@ def state_derivative(x, u, p, d, omega):
     tuple (``load_params``), ``d`` the six acceleration disturbances, ``omega`` the gyroscopic
     rotor speed of ``u`` (:func:`gyro_speed`).  Returns the 12-tuple dX/dt.
     """
-    sphi, cphi = sincos(x[0])
-    sth, cth = sincos(x[2])
-    spsi, cpsi = sincos(x[4])
+    sphi, cphi = math.sin(x[0]), math.cos(x[0])
+    sth, cth = math.sin(x[2]), math.cos(x[2])
+    spsi, cpsi = math.sin(x[4]), math.cos(x[4])
     ux = cphi * sth * cpsi + sphi * spsi  # Eq. 5
     uy = cphi * sth * spsi - sphi * cpsi
     u1m = u[0] / p[_M]
