@@ -12,6 +12,7 @@ floating-point times.
 from __future__ import annotations
 
 import math
+import types
 
 import numba as nb
 import numpy as np
@@ -179,93 +180,7 @@ def rollout_serial(x0, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_ho
                      states, u_log, angle_log, diverged_at)
 
 
-@nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
-def _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
-                  n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                  obs, reward, reward_terms, codes, trunc, acc):
-    n_act = action.shape[1]
-    dte = dt * n_sub
-    for j in range(n_act):  # finite actions outside [-1, 1] are clipped (the caller owns this array)
-        action[i, j] = min(max(action[i, j], -1.0), 1.0)
-    if not custom[i]:
-        sine_sum_row(coefs, i, step[i], n_sub, dt, refs)
-    first = step[i] == 0
-    x_prev = load_state(x, i)
-    u_prev = load_applied(x, i)
-    gu = _ONES6
-    res = _ZEROS6
-    ud = (0.0, 0.0, 0.0, 0.0)
-    law = LAW_FLC
-    if mode == MODE_GAINS:
-        r = log_gain_range
-        gu = (math.exp(action[i, 0] * r), math.exp(action[i, 1] * r), math.exp(action[i, 2] * r),
-              math.exp(action[i, 3] * r), math.exp(action[i, 4] * r), math.exp(action[i, 5] * r))
-    elif mode == MODE_RESIDUAL:
-        s = residual_scale
-        res = (action[i, 0] * s * base_gains[0, 0, 2], action[i, 1] * s * base_gains[0, 1, 2],
-               action[i, 2] * s * base_gains[0, 2, 2], action[i, 3] * s * base_gains[0, 3, 2],
-               action[i, 4] * s * base_gains[0, 4, 2], action[i, 5] * s * base_gains[0, 5, 2])
-    else:
-        law = LAW_NONE
-        ud = (u_hover[0] + action[i, 0] * u_scale[0], u_hover[1] + action[i, 1] * u_scale[1],
-              u_hover[2] + action[i, 2] * u_scale[2], u_hover[3] + action[i, 3] * u_scale[3])
-        # the base cascade's desired angles, kept for the observation (its memory)
-        f = error_features(x_prev, refs, i, 0)
-        out = cascade_law(LAW_FLC, f, mem[i, 0], mem[i, 1], first, base_gains, 0, _ONES6, _ZEROS6, mem, i, cc)
-        mem[i, 0] = out[4]
-        mem[i, 1] = out[5]
-    mem_prev = (mem[i, 0], mem[i, 1])
-    _, sums = advance(x, mem, i, step[i] * n_sub, first, refs, 0, load_params(p, i), terms, law, base_gains, 0,
-                        gu, res, ud, cc, dt, n_sub, u_hover, u_scale, limits[1])
-    code = limit_code(x, i, refs, i, n_sub, limits)
-    if code == CODE_NONFINITE:
-        store_state(x, i, x_prev, u_prev)
-        # the cascade's desired angles too: the observation reads them (entries 14-15)
-        mem[i, 0], mem[i, 1] = mem_prev
-    codes[i] = code
-    observe(x, i, refs, n_sub, mem, u_hover, u_scale, obs_low, obs_high, obs)
-    # reward terms (see RewardWeights): integrals over the env step at the dt resolution
-    effort, sx, sy, sz, spsi, scap, sabs, min_cos = sums
-    lim2 = limits[1] * limits[1]
-    if code == CODE_NONFINITE:  # the error sums are not finite: charge the limits
-        sx, sy, sz, spsi, sabs, min_cos = lim2 * n_sub, lim2 * n_sub, lim2 * n_sub, 0.0, limits[1] * n_sub, -1.0
-        scap = lim2 * n_sub
-        if not math.isfinite(effort):  # a finite command (direct mode, always) keeps its own effort
-            effort = 1e6 * n_sub
-    effort = min(effort, 1e6 * n_sub)
-    da = 0.0
-    for j in range(n_act):
-        d = action[i, j] - prev_action[i, j]
-        da += d * d
-    r_pos = -dt * weights[0] * scap
-    r_yaw = -dt * weights[1] * spsi
-    r_eff = -dt * weights[2] * effort
-    r_smooth = -dte * weights[3] * da
-    r_term = 0.0
-    if code != CODE_OK:
-        remaining = max(n_steps[i] - step[i] - 1, 0) * dte
-        r_term = -weights[4] * weights[0] * lim2 * remaining
-    reward_terms[i, 0] = r_pos
-    reward_terms[i, 1] = r_yaw
-    reward_terms[i, 2] = r_eff
-    reward_terms[i, 3] = r_smooth
-    reward_terms[i, 4] = r_term
-    reward[i] = r_pos + r_yaw + r_eff + r_smooth + r_term
-    # episode metrics, at the dt resolution
-    acc[i, 0] += sx * dt
-    acc[i, 1] += sy * dt
-    acc[i, 2] += sz * dt
-    acc[i, 3] += spsi * dt
-    acc[i, 4] += sabs * dt
-    acc[i, 5] += effort * dt
-    acc[i, 6] = min(acc[i, 6], min_cos)
-    for j in range(n_act):
-        prev_action[i, j] = action[i, j]
-    step[i] += 1
-    trunc[i] = code == CODE_OK and step[i] >= n_steps[i]
-
-
-@nb.njit(cache=True, parallel=True, fastmath=FASTMATH)
+@nb.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
 def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
                     n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                     obs, reward, reward_terms, codes, trunc, acc):
@@ -280,20 +195,100 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
     accumulates the episode metrics in ``acc`` (N, 7) = ISE x, y, z, psi, IAE position, effort,
     min cos(tilt) (start it at 1).  A non-finite state is rolled back to the last finite one (so observations
     stay finite)."""
+    n_act = action.shape[1]
+    dte = dt * n_sub
     for i in nb.prange(x.shape[0]):
-        _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
-                      n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                      obs, reward, reward_terms, codes, trunc, acc)
+        for j in range(n_act):  # finite actions outside [-1, 1] are clipped (the caller owns this array)
+            action[i, j] = min(max(action[i, j], -1.0), 1.0)
+        if not custom[i]:
+            sine_sum_row(coefs, i, step[i], n_sub, dt, refs)
+        first = step[i] == 0
+        x_prev = load_state(x, i)
+        u_prev = load_applied(x, i)
+        gu = _ONES6
+        res = _ZEROS6
+        ud = (0.0, 0.0, 0.0, 0.0)
+        law = LAW_FLC
+        if mode == MODE_GAINS:
+            r = log_gain_range
+            gu = (math.exp(action[i, 0] * r), math.exp(action[i, 1] * r), math.exp(action[i, 2] * r),
+                  math.exp(action[i, 3] * r), math.exp(action[i, 4] * r), math.exp(action[i, 5] * r))
+        elif mode == MODE_RESIDUAL:
+            s = residual_scale
+            res = (action[i, 0] * s * base_gains[0, 0, 2], action[i, 1] * s * base_gains[0, 1, 2],
+                   action[i, 2] * s * base_gains[0, 2, 2], action[i, 3] * s * base_gains[0, 3, 2],
+                   action[i, 4] * s * base_gains[0, 4, 2], action[i, 5] * s * base_gains[0, 5, 2])
+        else:
+            law = LAW_NONE
+            ud = (u_hover[0] + action[i, 0] * u_scale[0], u_hover[1] + action[i, 1] * u_scale[1],
+                  u_hover[2] + action[i, 2] * u_scale[2], u_hover[3] + action[i, 3] * u_scale[3])
+            # the base cascade's desired angles, kept for the observation (its memory)
+            f = error_features(x_prev, refs, i, 0)
+            out = cascade_law(LAW_FLC, f, mem[i, 0], mem[i, 1], first, base_gains, 0, _ONES6, _ZEROS6, mem, i, cc)
+            mem[i, 0] = out[4]
+            mem[i, 1] = out[5]
+        mem_prev = (mem[i, 0], mem[i, 1])
+        _, sums = advance(x, mem, i, step[i] * n_sub, first, refs, 0, load_params(p, i), terms, law, base_gains, 0,
+                            gu, res, ud, cc, dt, n_sub, u_hover, u_scale, limits[1])
+        code = limit_code(x, i, refs, i, n_sub, limits)
+        if code == CODE_NONFINITE:
+            store_state(x, i, x_prev, u_prev)
+            # the cascade's desired angles too: the observation reads them (entries 14-15)
+            mem[i, 0], mem[i, 1] = mem_prev
+        codes[i] = code
+        observe(x, i, refs, n_sub, mem, u_hover, u_scale, obs_low, obs_high, obs)
+        # reward terms (see RewardWeights): integrals over the env step at the dt resolution
+        effort, sx, sy, sz, spsi, scap, sabs, min_cos = sums
+        lim2 = limits[1] * limits[1]
+        if code == CODE_NONFINITE:  # the error sums are not finite: charge the limits
+            sx, sy, sz, spsi, sabs, min_cos = lim2 * n_sub, lim2 * n_sub, lim2 * n_sub, 0.0, limits[1] * n_sub, -1.0
+            scap = lim2 * n_sub
+            if not math.isfinite(effort):  # a finite command (direct mode, always) keeps its own effort
+                effort = 1e6 * n_sub
+        effort = min(effort, 1e6 * n_sub)
+        da = 0.0
+        for j in range(n_act):
+            d = action[i, j] - prev_action[i, j]
+            da += d * d
+        r_pos = -dt * weights[0] * scap
+        r_yaw = -dt * weights[1] * spsi
+        r_eff = -dt * weights[2] * effort
+        r_smooth = -dte * weights[3] * da
+        r_term = 0.0
+        if code != CODE_OK:
+            remaining = max(n_steps[i] - step[i] - 1, 0) * dte
+            r_term = -weights[4] * weights[0] * lim2 * remaining
+        reward_terms[i, 0] = r_pos
+        reward_terms[i, 1] = r_yaw
+        reward_terms[i, 2] = r_eff
+        reward_terms[i, 3] = r_smooth
+        reward_terms[i, 4] = r_term
+        reward[i] = r_pos + r_yaw + r_eff + r_smooth + r_term
+        # episode metrics, at the dt resolution
+        acc[i, 0] += sx * dt
+        acc[i, 1] += sy * dt
+        acc[i, 2] += sz * dt
+        acc[i, 3] += spsi * dt
+        acc[i, 4] += sabs * dt
+        acc[i, 5] += effort * dt
+        acc[i, 6] = min(acc[i, 6], min_cos)
+        for j in range(n_act):
+            prev_action[i, j] = action[i, j]
+        step[i] += 1
+        trunc[i] = code == CODE_OK and step[i] >= n_steps[i]
 
 
-@nb.njit(cache=True, fastmath=FASTMATH)
-def env_step_serial(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
-                    n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                    obs, reward, reward_terms, codes, trunc, acc):
-    for i in range(x.shape[0]):
-        _env_step_one(i, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
-                      n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                      obs, reward, reward_terms, codes, trunc, acc)
+def _serial_twin(kernel, name: str):
+    """The same Python function compiled without ``parallel`` (prange runs as range), under its
+    own name so that numba caches the two variants apart: one source, two kernels."""
+    f = kernel.py_func
+    twin = types.FunctionType(f.__code__, f.__globals__, name, f.__defaults__, f.__closure__)
+    twin.__qualname__ = name
+    twin.__doc__ = f"{f.__name__} on one thread (for small batches)."
+    return nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)(twin)
+
+
+env_step_serial = _serial_twin(env_step_kernel, "env_step_serial")
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
