@@ -86,7 +86,8 @@ def save_model(model, path: Path, *, mode: str, env_kwargs: dict[str, Any], vec_
 
     path = Path(path).with_suffix(".zip")
     buf = io.BytesIO()
-    model.save(buf)
+    # the saved model must not carry this machine's paths (the TensorBoard directory)
+    model.save(buf, exclude=["tensorboard_log"])
     meta = {
         "format": METADATA_FORMAT,
         "algorithm": "PPO",
