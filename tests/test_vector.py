@@ -217,3 +217,14 @@ def test_info_arrays_have_their_masks():
         else:
             assert "termination_reason" not in info and "ise_x" not in info
     assert saw_end
+
+
+def test_returned_arrays_are_not_overwritten_by_the_next_step():
+    venv = QuadFLCVectorEnv(num_envs=3, scenario=TaskDistribution(duration=0.05))
+    venv.reset(seed=0)
+    results = [venv.step(np.zeros((3, 6))) for _ in range(6)]
+    # 5 steps per episode: step 5 truncates every env, step 6 is the autoreset
+    _, reward5, term5, trunc5, _ = results[4]
+    assert trunc5.all() and not term5.any() and np.all(reward5 < 0)
+    _, reward6, _, trunc6, _ = results[5]
+    assert not trunc6.any() and np.all(reward6 == 0)

@@ -79,7 +79,7 @@ class QuadFLCVectorEnv(VectorEnv):
             if bad is not None:
                 bad &= ~resetting
         reward, terminated, truncated, terms = b.step(a, bad)
-        reward = reward.copy()
+        reward, truncated = reward.copy(), truncated.copy()  # the batch reuses its output arrays
         info = self._base_info(terms)
         done = terminated | truncated
         if resetting.any():
