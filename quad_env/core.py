@@ -328,3 +328,14 @@ def reset_memory(x, i, refs, gains, cc, mem):
     out = cascade_law(LAW_FLC, f, 0.0, 0.0, True, gains, 0, _ONES6, _ZEROS6, mem, i, cc)
     mem[i, 0] = out[4]
     mem[i, 1] = out[5]
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def reset_vehicle(i, x, mem, refs, coefs, custom, n_sub, dt, gains, cc, u_hover, u_scale, obs_low, obs_high, obs):
+    """The compiled part of resetting vehicle i (its state and parameters already written): the
+    references of step 0 (from its SineSum coefficients unless ``custom[i]``, whose references
+    the caller wrote), the cascade memory, the first observation."""
+    if not custom[i]:
+        sine_sum_row(coefs, i, 0, n_sub, dt, refs)
+    reset_memory(x, i, refs, gains, cc, mem)
+    observe(x, i, refs, 0, mem, u_hover, u_scale, obs_low, obs_high, obs)

@@ -18,8 +18,7 @@ from quad_env.core import (
     env_step_kernel,
     env_step_serial,
     observe,
-    reset_memory,
-    sine_sum_refs,
+    reset_vehicle,
 )
 from quad_env.disturbance import KIND_NONE, TERM_SIZE
 from quad_env.dynamics import LAG_STATE_SIZE
@@ -110,8 +109,9 @@ class EnvBatch:
         else:
             self.coefs[i] = 0.0
             self.custom[i] = traj
-        self.is_custom[i] = self.custom[i] is not None
-        self._custom_idx = list(np.nonzero(self.is_custom)[0])
+        if self.is_custom[i] != (self.custom[i] is not None):
+            self.is_custom[i] = self.custom[i] is not None
+            self._custom_idx = list(np.nonzero(self.is_custom)[0])
         terms = disturbance.terms()
         if len(terms) > self.terms.shape[1]:
             grown = np.zeros((self.n, len(terms), TERM_SIZE))
@@ -129,26 +129,18 @@ class EnvBatch:
         self.acc[i] = 0.0
         self.acc[i, 6] = math.cos(x0[0]) * math.cos(x0[2])
         self.codes[i] = CODE_OK
-        self._fill_refs(np.array([i]))
-        reset_memory(self.x, i, self.refs, self.gains, self.cc, self.mem)
-        observe(self.x, i, self.refs, 0, self.mem, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
+        if self.custom[i] is not None:
+            self.refs[i] = reference_table(self.custom[i], np.arange(cfg.decimation + 1) * cfg.dt)
+        reset_vehicle(i, self.x, self.mem, self.refs, self.coefs, self.is_custom, cfg.decimation, cfg.dt, self.gains,
+                      self.cc, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
 
     # step --------------------------------------------------------------------------------------
-    def _fill_refs(self, idx: np.ndarray | None = None, custom_only: bool = False) -> None:
-        """References of the current env step: built-in trajectories are evaluated by the compiled
-        core (inside the step kernel when ``custom_only``), user trajectories here."""
+    def _fill_custom_refs(self) -> None:
+        """References of the current env step of the envs flying user trajectories (the built-in
+        ones are evaluated inside the step kernel)."""
         cfg = self.cfg
         d = cfg.decimation
-        if idx is None:
-            if not custom_only:
-                sine_sum_refs(self.coefs, self.step_idx, d, cfg.dt, self.refs)
-            custom = self._custom_idx
-        else:
-            out = np.empty((len(idx), d + 1, 8))
-            sine_sum_refs(self.coefs[idx], self.step_idx[idx], d, cfg.dt, out)
-            self.refs[idx] = out
-            custom = [i for i in idx if self.custom[i] is not None]
-        for i in custom:
+        for i in self._custom_idx:
             times = (self.step_idx[i] * d + np.arange(d + 1)) * cfg.dt
             self.refs[i] = reference_table(self.custom[i], times)
 
@@ -159,7 +151,7 @@ class EnvBatch:
         Returns (reward, terminated, truncated, reward terms (N, 5) in REWARD_TERMS order)."""
         cfg = self.cfg
         if self._custom_idx:
-            self._fill_refs(custom_only=True)
+            self._fill_custom_refs()
         bad = bad_action is not None and bool(bad_action.any())
         if bad:
             held = (self.x[bad_action].copy(), self.mem[bad_action].copy(), self.acc[bad_action].copy(),
