@@ -22,7 +22,8 @@ MODES = ("gains", "residual", "direct")
 @click.option("--resume", "resume_dir", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
               metavar="RUN_DIR", help="Continue RUN_DIR from its latest checkpoint (same total budget); MODE is read from it.")
 @click.option("--eval-freq", type=click.IntRange(0), default=50_000, show_default=True, help="Held-out evaluation every N env steps.")
-@click.option("--eval-episodes", type=click.IntRange(0), default=32, show_default=True)
+@click.option("--eval-episodes", type=click.IntRange(0), default=32, show_default=True,
+              help="Held-out episodes per evaluation (fixed seeds, apart from the comparison's).")
 @click.option("--checkpoint-freq", type=click.IntRange(0), default=100_000, show_default=True, help="Checkpoint every N env steps.")
 @click.option("--env-kwargs", default="{}", metavar="JSON", help="QuadFLC-v0 kwargs overriding the hyperparameter file (JSON).")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
