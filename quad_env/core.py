@@ -26,9 +26,6 @@ MODE_RESIDUAL = 1
 MODE_DIRECT = 2
 
 OBS_SIZE = 23
-#: Below this many vehicles the serial kernels are used: waking the thread pool costs more than
-#: it saves, and on a busy machine a woken thread can wait a whole scheduler slice.
-PARALLEL_MIN = 256
 #: Termination codes written by the env kernel.
 CODE_OK, CODE_TILT, CODE_POSITION, CODE_NONFINITE = 0, 1, 2, 3
 CODE_NAMES = {CODE_TILT: "tilt_limit", CODE_POSITION: "position_error_limit", CODE_NONFINITE: "non_finite_state"}
@@ -162,20 +159,10 @@ def rollout_kernel(x0, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_ho
     ``refs`` (N, T+1, 8), ``gains`` (N, 6, 3).  Logs states (N, T+1, 16), commanded U (N, T, 4)
     and desired (phi_d, theta_d) (N, T, 2).  A vehicle that leaves ``limits`` stops; its
     remaining log rows are NaN and ``diverged_at`` holds the index of the first bad state (-1 if
-    it never diverged).  ``rollout_serial`` is the same on one thread (for small N)."""
+    it never diverged).  ``rollout_serial`` is the same on one thread (simulate()'s one flight)."""
     x = x0.copy()
     mem = np.zeros((x0.shape[0], 8))
     for i in nb.prange(x0.shape[0]):
-        _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
-                     states, u_log, angle_log, diverged_at)
-
-
-@nb.njit(cache=True, fastmath=FASTMATH)
-def rollout_serial(x0, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
-                   states, u_log, angle_log, diverged_at):
-    x = x0.copy()
-    mem = np.zeros((x0.shape[0], 8))
-    for i in range(x0.shape[0]):
         _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
                      states, u_log, angle_log, diverged_at)
 
@@ -289,6 +276,7 @@ def _serial_twin(kernel, name: str):
 
 
 env_step_serial = _serial_twin(env_step_kernel, "env_step_serial")
+rollout_serial = _serial_twin(rollout_kernel, "rollout_serial")
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -309,13 +297,6 @@ def sine_sum_row(coefs, i, step, n_sub, dt, out):
                     r += amp * w * math.cos(ph)
             out[i, j, a] = v
             out[i, j, 4 + a] = r
-
-
-@nb.njit(cache=True, fastmath=FASTMATH)
-def sine_sum_refs(coefs, step, n_sub, dt, out):
-    """``sine_sum_row`` for every vehicle (serial: called at resets, for a few envs)."""
-    for i in range(coefs.shape[0]):
-        sine_sum_row(coefs, i, step[i], n_sub, dt, out)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)

@@ -35,6 +35,9 @@ LAG_STATE_SIZE = 16  # the 12 states of Eq. 10, then the applied U1..U4 (the rot
 #: two call sites of one function (sugeno_pd on a scalar and on an array); the envs and
 #: simulate() run the same compiled kernels, so they agree exactly.
 FASTMATH = {"contract", "arcp", "nsz"}
+#: Below this many vehicles the serial kernels are used: waking the thread pool costs more than
+#: it saves, and on a busy machine a woken thread can wait a whole scheduler slice.
+PARALLEL_MIN = 256
 _jit = nb.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 
 
@@ -281,7 +284,7 @@ def rk4_step(
     terms = np.repeat(stack_terms([resolve_disturbance(disturbance)]), n, axis=0)
     lag = x.shape[1] == LAG_STATE_SIZE
     out = np.empty_like(x)
-    kernel = _rk4_batch if n >= 256 else _rk4_serial  # small batches: the thread pool costs more than it saves
+    kernel = _rk4_batch if n >= PARALLEL_MIN else _rk4_serial
     kernel(np.ascontiguousarray(x), np.ascontiguousarray(u), tt, dt, p, terms, lag, out)
     return out[0] if single else out
 

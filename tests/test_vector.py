@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from quad_env import ParamRandomization, TaskDistribution
-from quad_env.core import PARALLEL_MIN
+from quad_env.dynamics import PARALLEL_MIN
 from quad_env.envs.batch import EPISODE_METRICS, REWARD_TERMS
 from quad_env.envs.env import QuadFLCEnv
 from quad_env.envs.vector import QuadFLCVectorEnv

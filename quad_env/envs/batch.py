@@ -14,14 +14,13 @@ from quad_env.core import (
     CODE_NAMES,
     CODE_OK,
     OBS_SIZE,
-    PARALLEL_MIN,
     env_step_kernel,
     env_step_serial,
     observe,
     reset_vehicle,
 )
 from quad_env.disturbance import KIND_NONE, TERM_SIZE
-from quad_env.dynamics import LAG_STATE_SIZE
+from quad_env.dynamics import LAG_STATE_SIZE, PARALLEL_MIN
 from quad_env.envs.config import EnvConfig
 from quad_env.params import QuadParams, resolve_params
 from quad_env.scenarios import Scenario, get_scenario
