@@ -17,7 +17,7 @@ import types
 import numba as nb
 import numpy as np
 
-from quad_env.cascade import _ONES6, _ZEROS6, LAW_FLC, LAW_NONE, PAPER_FLC_GAINS, cascade_law, error_features, wrap_angle
+from quad_env.cascade import _ONES6, _ZEROS6, LAW_FLC, LAW_NONE, MEM_SIZE, PAPER_FLC_GAINS, cascade_law, error_features, wrap_angle
 from quad_env.dynamics import FASTMATH, load_applied, load_params, load_state, rk4_lag_step, store_state
 from quad_env.params import QuadParams
 
@@ -161,7 +161,7 @@ def rollout_kernel(x0, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_ho
     remaining log rows are NaN and ``diverged_at`` holds the index of the first bad state (-1 if
     it never diverged).  ``rollout_serial`` is the same on one thread (simulate()'s one flight)."""
     x = x0.copy()
-    mem = np.zeros((x0.shape[0], 8))
+    mem = np.zeros((x0.shape[0], MEM_SIZE))
     for i in nb.prange(x0.shape[0]):
         _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
                      states, u_log, angle_log, diverged_at)

@@ -40,7 +40,8 @@ class FlightLog:
     """One flight.  Arrays: ``t`` (T+1,), ``state`` (T+1, 12), ``reference`` (T+1, 4) =
     (x_d, y_d, z_d, psi_d), ``reference_rate`` (T+1, 4), ``U`` (T, 4) commanded,
     ``U_applied`` (T+1, 4) after the rotor lag, ``desired_angles`` (T, 2) = (phi_d, theta_d),
-    ``disturbance`` (T+1, 6).  After a divergence the remaining rows are NaN."""
+    ``disturbance`` (T+1, 6); ``hover_thrust`` (N, a force) is the controller's U_hover, the origin of
+    the effort metric.  After a divergence the remaining rows are NaN."""
 
     scenario: str
     controller: str
@@ -55,6 +56,7 @@ class FlightLog:
     disturbance: np.ndarray
     diverged_at: float | None
     disturbance_window: tuple[float, float] | None
+    hover_thrust: float
     metrics: dict = field(default_factory=dict)
 
     @property
@@ -111,7 +113,8 @@ def compute_metrics(log: FlightLog, t_start: float = 0.0, setpoint: bool | None 
     tilt = np.degrees(np.arccos(np.clip(np.cos(st[:, 0]) * np.cos(st[:, 2]), -1, 1)))
     m["max_tilt_deg"] = float(tilt.max())
     u = log.U[np.isfinite(log.U).all(axis=1)]
-    m["effort"] = float(np.sum(((u - _u_hover(log)) / default_u_scale()) ** 2) * dt)
+    u_hover = np.array([log.hover_thrust, 0.0, 0.0, 0.0])
+    m["effort"] = float(np.sum(((u - u_hover) / default_u_scale()) ** 2) * dt)
     if setpoint is None:
         setpoint = bool(np.all(np.ptp(log.reference, axis=0) == 0))
     if setpoint:
@@ -135,10 +138,6 @@ def compute_metrics(log: FlightLog, t_start: float = 0.0, setpoint: bool | None 
     m["diverged"] = log.diverged
     m["diverged_at"] = log.diverged_at
     return m
-
-
-def _u_hover(log: FlightLog) -> np.ndarray:
-    return np.array([log.metrics["hover_thrust"], 0.0, 0.0, 0.0])
 
 
 def _controller_name(controller) -> str:
@@ -200,8 +199,7 @@ def simulate(
         scenario=sc.name, controller=_controller_name(controller), dt=dt, t=t, state=states[:, :12],
         reference=refs[:, :4], reference_rate=refs[:, 4:], U=u_log, U_applied=states[:, 12:],
         desired_angles=ang, disturbance=sc.disturbance(t), diverged_at=None if div_k < 0 else float(t[div_k]),
-        disturbance_window=sc.disturbance.active_window(),
-        metrics={"hover_thrust": float(u_hover[0])},
+        disturbance_window=sc.disturbance.active_window(), hover_thrust=float(u_hover[0]),
     )
     setpoint = isinstance(sc.trajectory, SineSum) and not np.any(sc.trajectory.coefficients[:, 1:])
     log.metrics = compute_metrics(log, metrics_from, setpoint)

@@ -149,7 +149,7 @@ def _hand_made_log() -> FlightLog:
     return FlightLog(scenario="hand-made", controller="none", dt=dt, t=t, state=state, reference=reference,
                      reference_rate=np.zeros((T + 1, 4)), U=U, U_applied=np.vstack([U, U[-1:]]),
                      desired_angles=np.zeros((T, 2)), disturbance=np.zeros((T + 1, 6)), diverged_at=None,
-                     disturbance_window=None, metrics={"hover_thrust": 3.924})  # fmt: skip
+                     disturbance_window=None, hover_thrust=3.924)  # fmt: skip
 
 
 def test_metrics_on_known_errors():

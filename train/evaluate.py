@@ -223,7 +223,7 @@ def record_flight(contender: Contender, episode: Episode, env_kwargs: dict[str, 
         reference=refs[:, :4], reference_rate=refs[:, 4:], U=np.array(cmds) if direct else u_applied[1:],
         U_applied=u_applied, desired_angles=np.array(angs), disturbance=scenario.disturbance(t),
         diverged_at=float(t[-1]) if terminated else None, disturbance_window=scenario.disturbance.active_window(),
-        metrics={"hover_thrust": float(cfg.u_hover[0])},
+        hover_thrust=float(cfg.u_hover[0]),
     )
     setpoint = isinstance(scenario.trajectory, SineSum) and not np.any(scenario.trajectory.coefficients[:, 1:])
     metrics = compute_metrics(log, 0.0, setpoint)

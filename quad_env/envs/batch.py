@@ -1,7 +1,7 @@
 """The state of N envs and their step, shared by QuadFLCEnv (N = 1) and QuadFLCVectorEnv.
 
-One ``EnvBatch.step`` is one call of the compiled core for all N envs (plus one call that
-evaluates the built-in trajectories); everything per env in Python happens only at reset.
+One ``EnvBatch.step`` is one call of the compiled core for all N envs (which also evaluates the
+built-in trajectories); per-env Python runs only at reset and for user trajectories.
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from quad_env.cascade import MEM_SIZE
 from quad_env.core import (
     CODE_NAMES,
     CODE_OK,
@@ -40,7 +41,7 @@ class EnvBatch:
         self.n = n
         d = config.decimation
         self.x = np.zeros((n, LAG_STATE_SIZE))
-        self.mem = np.zeros((n, 8))
+        self.mem = np.zeros((n, MEM_SIZE))
         self.step_idx = np.zeros(n, dtype=np.int64)
         self.n_steps = np.ones(n, dtype=np.int64)
         self.p = np.tile(config.params.to_array(), (n, 1))
@@ -129,7 +130,7 @@ class EnvBatch:
         self.acc[i, 6] = math.cos(x0[0]) * math.cos(x0[2])
         self.codes[i] = CODE_OK
         if self.custom[i] is not None:
-            self.refs[i] = reference_table(self.custom[i], np.arange(cfg.decimation + 1) * cfg.dt)
+            self._custom_refs(i)
         reset_vehicle(i, self.x, self.mem, self.refs, self.coefs, self.is_custom, cfg.decimation, cfg.dt, self.gains,
                       self.cc, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
 
@@ -137,11 +138,13 @@ class EnvBatch:
     def _fill_custom_refs(self) -> None:
         """References of the current env step of the envs flying user trajectories (the built-in
         ones are evaluated inside the step kernel)."""
-        cfg = self.cfg
-        d = cfg.decimation
         for i in self._custom_idx:
-            times = (self.step_idx[i] * d + np.arange(d + 1)) * cfg.dt
-            self.refs[i] = reference_table(self.custom[i], times)
+            self._custom_refs(i)
+
+    def _custom_refs(self, i: int) -> None:
+        d = self.cfg.decimation
+        times = (self.step_idx[i] * d + np.arange(d + 1)) * self.cfg.dt
+        self.refs[i] = reference_table(self.custom[i], times)
 
     def step(self, action: np.ndarray, bad_action: np.ndarray | None = None):
         """Advance all envs.  ``action`` (N, A) is finite, owned by the caller and clipped here in
