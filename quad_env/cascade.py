@@ -24,10 +24,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 
-from quad_env.dynamics import FASTMATH
+from quad_env.dynamics import jit
 
 LOOPS = ("z", "roll", "pitch", "yaw", "x", "y")
 LAW_FLC = 0
@@ -51,10 +50,7 @@ N_CC = 13
 #: memory per vehicle: previous desired roll and pitch, then six PID integrals
 MEM_SIZE = 8
 
-_jit = nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
-
-
-@_jit
+@jit
 def _memberships(v, scale):
     """N, Z, P memberships after clipping to [-25, 25] * scale (breakpoints +-3 * scale)."""
     lim = 25.0 * scale
@@ -69,7 +65,7 @@ def _memberships(v, scale):
     return 0.0, 0.0, 1.0
 
 
-@_jit
+@jit
 def sugeno_pd_scalar(e, de, scale):
     """Eq. 14: zero-order Sugeno, product AND, weighted average, output in [-1, 1]."""
     en, ez, ep = _memberships(e, scale)
@@ -80,13 +76,13 @@ def sugeno_pd_scalar(e, de, scale):
     return num / den
 
 
-@nb.njit(cache=True, fastmath=FASTMATH)
+@jit
 def sugeno_pd_array(e, de, scale, out):
     for i in range(e.size):
         out[i] = sugeno_pd_scalar(e[i], de[i], scale)
 
 
-@_jit
+@jit
 def _law(law, row, e, de, gains, g, gu_scale, residual, mem, i, cc):
     """Loop ``row``'s law with gain set ``gains[g]``; PID integrals live in ``mem[i, 2 + row]``."""
     if law == LAW_FLC:
@@ -99,7 +95,7 @@ def _law(law, row, e, de, gains, g, gu_scale, residual, mem, i, cc):
     return min(max(u, -lim), lim) + residual
 
 
-@_jit
+@jit
 def wrap_angle(a):
     """a wrapped to [-pi, pi); exact (a itself) for |a| < pi."""
     if -math.pi <= a < math.pi:
@@ -107,9 +103,10 @@ def wrap_angle(a):
     return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
 
 
-@_jit
-def cascade_law(law, f, prev_phi_d, prev_theta_d, first, gains, g, gu, res, mem, i, cc):
-    """One update of the cascade from the error features ``f`` (see ``error_features``).
+@jit
+def cascade_law(law, f, tilt_cos, prev_phi_d, prev_theta_d, first, gains, g, gu, res, mem, i, cc):
+    """One update of the cascade from the error features ``f`` (see ``error_features``) and
+    ``tilt_cos`` = cos(phi) cos(theta) (which the caller has at hand).
 
     ``gains[g]`` is the (6, 3) gain set; ``gu``/``res`` are 6-tuples: a multiplier on each loop's
     output gain and an additive correction to each loop's output (both in LOOPS order).
@@ -123,7 +120,7 @@ def cascade_law(law, f, prev_phi_d, prev_theta_d, first, gains, g, gu, res, mem,
     v_y = _law(law, 5, ey, evy, gains, g, gu[5], res[5], mem, i, cc)
     # altitude with gravity compensation; the tilt factor is floored at 0.1 (84 deg) so that it
     # stays finite when the vehicle is on its side
-    tilt = max(math.cos(phi) * math.cos(theta), 0.1)
+    tilt = max(tilt_cos, 0.1)
     u1 = m * (cc[CC_GRAVITY] + v_z) / tilt
     # the thrust that converts desired accelerations into Eq. 5's virtual inputs, floored so the
     # inversion stays defined when the altitude loop asks for (near) zero thrust
@@ -151,7 +148,7 @@ def cascade_law(law, f, prev_phi_d, prev_theta_d, first, gains, g, gu, res, mem,
     return u1, u2, u3, u4, phi_d, theta_d
 
 
-@_jit
+@jit
 def error_features(x, refs, i, j):
     """The cascade's inputs from a 12-state tuple and the reference ``refs[i, j]`` =
     ``[x_d, y_d, z_d, psi_d, dx_d, dy_d, dz_d, dpsi_d]`` (errors are X_d - X)."""
@@ -170,7 +167,7 @@ _ONES6 = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
 _ZEROS6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@nb.njit(cache=True, fastmath=FASTMATH)
+@jit
 def cascade_batch(law, feats, mem, first, gains, cc, u_out, ang_out):
     """The cascade on N feature rows (shape (N, 16): the 14 features, then the previous desired
     roll and pitch, i.e. the env's observation entries 0-15) with the gain set ``gains`` (6, 3).
@@ -180,7 +177,8 @@ def cascade_batch(law, feats, mem, first, gains, cc, u_out, ang_out):
     for i in range(feats.shape[0]):
         f = (feats[i, 0], feats[i, 1], feats[i, 2], feats[i, 3], feats[i, 4], feats[i, 5], feats[i, 6],
              feats[i, 7], feats[i, 8], feats[i, 9], feats[i, 10], feats[i, 11], feats[i, 12], feats[i, 13])
-        u1, u2, u3, u4, pd, td = cascade_law(law, f, feats[i, 14], feats[i, 15], first[i], g3, 0, _ONES6, _ZEROS6,
+        ct = math.cos(feats[i, 8]) * math.cos(feats[i, 9])
+        u1, u2, u3, u4, pd, td = cascade_law(law, f, ct, feats[i, 14], feats[i, 15], first[i], g3, 0, _ONES6, _ZEROS6,
                                              mem, i, cc)
         u_out[i, 0] = u1
         u_out[i, 1] = u2

@@ -17,8 +17,8 @@ import types
 import numba as nb
 import numpy as np
 
-from quad_env.cascade import _ONES6, _ZEROS6, LAW_FLC, LAW_NONE, MEM_SIZE, PAPER_FLC_GAINS, cascade_law, error_features, wrap_angle
-from quad_env.dynamics import FASTMATH, load_applied, load_params, load_state, rk4_lag_step, store_state
+from quad_env.cascade import _ONES6, _ZEROS6, LAW_FLC, LAW_NONE, LAW_PID, MEM_SIZE, PAPER_FLC_GAINS, cascade_law, error_features, wrap_angle
+from quad_env.dynamics import angle_trig, jit, load_applied, load_params, load_state, parallel_jit, rk4_lag_step, store_state
 from quad_env.params import QuadParams
 
 MODE_GAINS = 0
@@ -38,7 +38,7 @@ def default_u_scale() -> np.ndarray:
     return 2.0 * np.array([QuadParams.paper().mass * gu[0], gu[1], gu[2], gu[3]])
 
 
-@nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+@jit
 def advance(x, mem, i, n0, first, refs, r0, p, terms, law, gains, g, gu, res, ud, cc, dt, n_sub, u_hover, u_scale, pos_cap):
     """Advance vehicle i by ``n_sub`` RK4 steps of ``dt`` from substep ``n0`` (time n0 dt), the
     cascade (with gain set ``gains[g]``) or the held command ``ud`` acting before each;
@@ -57,19 +57,28 @@ def advance(x, mem, i, n0, first, refs, r0, p, terms, law, gains, g, gu, res, ud
     sx = sy = sz = spsi = scap = sabs = 0.0
     min_cos = 1.0
     cap2 = pos_cap * pos_cap
+    xs = load_state(x, i)
+    tr = angle_trig(xs)  # carried from substep to substep by rk4_lag_step
     for j in range(n_sub):
         xs = load_state(x, i)
         ua = load_applied(x, i)
         if law != LAW_NONE:
             f = error_features(xs, refs, i, r0 + j)
-            u1, u2, u3, u4, pd, td = cascade_law(law, f, mem[i, 0], mem[i, 1], first and j == 0, gains, g, gu, res, mem, i, cc)
-            mem[i, 0] = pd
-            mem[i, 1] = td
-            uc = (u1, u2, u3, u4)
-        for k in range(4):
-            e = (uc[k] - u_hover[k]) / u_scale[k]
-            effort += e * e
-        xn, un = rk4_lag_step(xs, ua, uc, (n0 + j) * dt, dt, p, terms, i)
+            ct = tr[1] * tr[3]
+            # the law as a constant in each call, so that the compiler drops the other law's code
+            if law == LAW_FLC:
+                out = cascade_law(LAW_FLC, f, ct, mem[i, 0], mem[i, 1], first and j == 0, gains, g, gu, res, mem, i, cc)
+            else:
+                out = cascade_law(LAW_PID, f, ct, mem[i, 0], mem[i, 1], first and j == 0, gains, g, gu, res, mem, i, cc)
+            mem[i, 0] = out[4]
+            mem[i, 1] = out[5]
+            uc = (out[0], out[1], out[2], out[3])
+        e0 = (uc[0] - u_hover[0]) / u_scale[0]
+        e1 = (uc[1] - u_hover[1]) / u_scale[1]
+        e2 = (uc[2] - u_hover[2]) / u_scale[2]
+        e3 = (uc[3] - u_hover[3]) / u_scale[3]
+        effort += e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+        xn, tr, un = rk4_lag_step(xs, tr, ua, uc, (n0 + j) * dt, dt, p, terms, i)
         store_state(x, i, xn, un)
         r = r0 + j + 1
         ex, ey, ez = refs[i, r, 0] - xn[6], refs[i, r, 1] - xn[8], refs[i, r, 2] - xn[10]
@@ -81,11 +90,11 @@ def advance(x, mem, i, n0, first, refs, r0, p, terms, law, gains, g, gu, res, ud
         spsi += epsi * epsi
         scap += min(e2, cap2)
         sabs += math.sqrt(e2)
-        min_cos = min(min_cos, math.cos(xn[0]) * math.cos(xn[2]))
+        min_cos = min(min_cos, tr[1] * tr[3])
     return uc, (effort, sx, sy, sz, spsi, scap, sabs, min_cos)
 
 
-@nb.njit(cache=True, fastmath=FASTMATH)
+@jit
 def limit_code(x, i, refs, r, j, limits):
     """Termination code of state row i against reference ``refs[r, j]`` and
     ``limits = (max_tilt_rad, max_position_error_m)``."""
@@ -102,7 +111,7 @@ def limit_code(x, i, refs, r, j, limits):
     return CODE_OK
 
 
-@nb.njit(cache=True, fastmath=FASTMATH)
+@jit
 def observe(x, i, refs, j, mem, u_hover, u_scale, low, high, out):
     """Observation row i (see QuadFLCEnv's table), clipped to [low, high]: the cascade's 14 error
     features, the previous desired roll and pitch, the applied U normalised about hover, the
@@ -121,7 +130,7 @@ def observe(x, i, refs, j, mem, u_hover, u_scale, low, high, out):
         out[i, k] = min(max(out[i, k], low[k]), high[k])
 
 
-@nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+@jit
 def _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
                  states, u_log, angle_log, diverged_at):
     pi = load_params(p, i)
@@ -151,23 +160,23 @@ def _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits,
             diverged_at[i] = k + 1
 
 
-@nb.njit(cache=True, parallel=True, fastmath=FASTMATH)
-def rollout_kernel(x0, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
+@parallel_jit
+def rollout_kernel(x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
                    states, u_log, angle_log, diverged_at):
     """Fly N vehicles for ``n_steps`` control steps of one substep each (simulate()).
 
-    ``refs`` (N, T+1, 8), ``gains`` (N, 6, 3).  Logs states (N, T+1, 16), commanded U (N, T, 4)
-    and desired (phi_d, theta_d) (N, T, 2).  A vehicle that leaves ``limits`` stops; its
-    remaining log rows are NaN and ``diverged_at`` holds the index of the first bad state (-1 if
-    it never diverged).  ``rollout_serial`` is the same on one thread (simulate()'s one flight)."""
-    x = x0.copy()
-    mem = np.zeros((x0.shape[0], MEM_SIZE))
-    for i in nb.prange(x0.shape[0]):
+    ``x`` (N, 16) holds the initial states and is advanced in place; ``mem`` (N, MEM_SIZE) is the
+    cascade memory (zeros at the start).  ``refs`` (N, T+1, 8), ``gains`` (N, 6, 3).  Logs states
+    (N, T+1, 16), commanded U (N, T, 4) and desired (phi_d, theta_d) (N, T, 2).  A vehicle that
+    leaves ``limits`` stops; its remaining log rows are NaN and ``diverged_at`` holds the index of
+    the first bad state (-1 if it never diverged).  ``rollout_serial`` is the same on one thread
+    (simulate()'s one flight)."""
+    for i in nb.prange(x.shape[0]):
         _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
                      states, u_log, angle_log, diverged_at)
 
 
-@nb.njit(cache=True, parallel=True, error_model="numpy", fastmath=FASTMATH)
+@parallel_jit
 def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
                     n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                     obs, reward, reward_terms, codes, trunc, acc):
@@ -175,7 +184,8 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
 
     ``step`` (N,) is each env's env-step index and ``n_steps`` its episode length; ``refs``
     (N, n_sub + 1, 8) the references at the substeps and at the end of the step, filled here from
-    ``coefs`` unless ``custom[i]`` (then the caller filled them); ``base_gains`` (1, 6, 3);
+    ``coefs`` unless ``custom[i]`` (then the caller filled them; for step 0, ``reset_vehicle``
+    did); ``base_gains`` (1, 6, 3);
     ``weights`` = (position, yaw, effort, smoothness, termination).  Writes observations
     (N, OBS_SIZE), rewards (N,) and their five terms (N, 5), termination codes (N,), the
     time-limit flags (N,) (``step`` is advanced here), and
@@ -187,8 +197,11 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
     for i in nb.prange(x.shape[0]):
         for j in range(n_act):  # finite actions outside [-1, 1] are clipped (the caller owns this array)
             action[i, j] = min(max(action[i, j], -1.0), 1.0)
-        if not custom[i]:
-            sine_sum_row(coefs, i, step[i], n_sub, dt, refs)
+        if not custom[i] and step[i] > 0:  # (step 0's references were written at reset)
+            # this step starts where the last one ended: only the new substeps are evaluated
+            for c in range(refs.shape[2]):
+                refs[i, 0, c] = refs[i, n_sub, c]
+            sine_sum_row(coefs, i, step[i], 1, n_sub, dt, refs)
         first = step[i] == 0
         x_prev = load_state(x, i)
         u_prev = load_applied(x, i)
@@ -211,7 +224,8 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
                   u_hover[2] + action[i, 2] * u_scale[2], u_hover[3] + action[i, 3] * u_scale[3])
             # the base cascade's desired angles, kept for the observation (its memory)
             f = error_features(x_prev, refs, i, 0)
-            out = cascade_law(LAW_FLC, f, mem[i, 0], mem[i, 1], first, base_gains, 0, _ONES6, _ZEROS6, mem, i, cc)
+            ct = math.cos(x_prev[0]) * math.cos(x_prev[2])
+            out = cascade_law(LAW_FLC, f, ct, mem[i, 0], mem[i, 1], first, base_gains, 0, _ONES6, _ZEROS6, mem, i, cc)
             mem[i, 0] = out[4]
             mem[i, 1] = out[5]
         mem_prev = (mem[i, 0], mem[i, 1])
@@ -272,18 +286,19 @@ def _serial_twin(kernel, name: str):
     twin = types.FunctionType(f.__code__, f.__globals__, name, f.__defaults__, f.__closure__)
     twin.__qualname__ = name
     twin.__doc__ = f"{f.__name__} on one thread (for small batches)."
-    return nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)(twin)
+    return jit(twin)
 
 
 env_step_serial = _serial_twin(env_step_kernel, "env_step_serial")
 rollout_serial = _serial_twin(rollout_kernel, "rollout_serial")
 
 
-@nb.njit(cache=True, fastmath=FASTMATH)
-def sine_sum_row(coefs, i, step, n_sub, dt, out):
-    """References of vehicle i's SineSum trajectory (coefficients (N, 4, 11)) at the substeps of
-    env step ``step`` and at its end: out[i] (n_sub + 1, 8) = values then rates."""
-    for j in range(n_sub + 1):
+@jit
+def sine_sum_row(coefs, i, step, j0, n_sub, dt, out):
+    """References of vehicle i's SineSum trajectory (coefficients (N, 4, 11)) at substeps
+    ``j0 .. n_sub`` of env step ``step`` (substep n_sub is the step's end): out[i, j] = values
+    then rates, at time (step n_sub + j) dt."""
+    for j in range(j0, n_sub + 1):
         t = (step * n_sub + j) * dt
         for a in range(4):
             v = coefs[i, a, 0] + coefs[i, a, 1] * t
@@ -299,24 +314,25 @@ def sine_sum_row(coefs, i, step, n_sub, dt, out):
             out[i, j, 4 + a] = r
 
 
-@nb.njit(cache=True, fastmath=FASTMATH)
+@jit
 def reset_memory(x, i, refs, gains, cc, mem):
     """Memory of vehicle i at the start of an episode: PID integrals zero, the previous desired
     roll and pitch set to the cascade's current ones (so the first desired-angle rates are zero)."""
     for k in range(mem.shape[1]):
         mem[i, k] = 0.0
-    f = error_features(load_state(x, i), refs, i, 0)
-    out = cascade_law(LAW_FLC, f, 0.0, 0.0, True, gains, 0, _ONES6, _ZEROS6, mem, i, cc)
+    xs = load_state(x, i)
+    f = error_features(xs, refs, i, 0)
+    out = cascade_law(LAW_FLC, f, math.cos(xs[0]) * math.cos(xs[2]), 0.0, 0.0, True, gains, 0, _ONES6, _ZEROS6, mem, i, cc)
     mem[i, 0] = out[4]
     mem[i, 1] = out[5]
 
 
-@nb.njit(cache=True, fastmath=FASTMATH)
+@jit
 def reset_vehicle(i, x, mem, refs, coefs, custom, n_sub, dt, gains, cc, u_hover, u_scale, obs_low, obs_high, obs):
     """The compiled part of resetting vehicle i (its state and parameters already written): the
     references of step 0 (from its SineSum coefficients unless ``custom[i]``, whose references
     the caller wrote), the cascade memory, the first observation."""
     if not custom[i]:
-        sine_sum_row(coefs, i, 0, n_sub, dt, refs)
+        sine_sum_row(coefs, i, 0, 0, n_sub, dt, refs)
     reset_memory(x, i, refs, gains, cc, mem)
     observe(x, i, refs, 0, mem, u_hover, u_scale, obs_low, obs_high, obs)

@@ -38,10 +38,17 @@ FASTMATH = {"contract", "arcp", "nsz"}
 #: Below this many vehicles the serial kernels are used: waking the thread pool costs more than
 #: it saves, and on a busy machine a woken thread can wait a whole scheduler slice.
 PARALLEL_MIN = 256
-_jit = nb.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+#: numba options of every function of the core.  ``_nrt=False`` compiles without numba's
+#: reference-counting runtime: the core never allocates (callers pass every array in), and
+#: without the runtime, handing an array to a helper costs no atomic reference-count updates
+#: (about 70 per vehicle step, on counters both threads share, before this was set).
+CORE_OPTIONS = {"cache": True, "fastmath": FASTMATH, "error_model": "numpy", "_nrt": False}
+jit = nb.njit(**CORE_OPTIONS)
+#: the same, with ``prange`` loops run on numba's thread pool
+parallel_jit = nb.njit(parallel=True, **CORE_OPTIONS)
 
 
-@_jit
+@jit
 def disturbance_at(terms, i, t):
     """The six acceleration terms of vehicle i's term table (see quad_env.disturbance) at time t."""
     d0 = d1 = d2 = d3 = d4 = d5 = 0.0
@@ -66,7 +73,7 @@ def disturbance_at(terms, i, t):
     return (d0, d1, d2, d3, d4, d5)
 
 
-@_jit
+@jit
 def load_params(p, i):
     """Row i of a (N, 20) parameter array as a tuple (no array views in the hot loops)."""
     return (
@@ -75,7 +82,7 @@ def load_params(p, i):
     )  # fmt: skip
 
 
-@_jit
+@jit
 def ideal_actuators(p):
     """A parameter tuple with k = 1 and tau = 0."""
     return (
@@ -84,7 +91,7 @@ def ideal_actuators(p):
     )  # fmt: skip
 
 
-@_jit
+@jit
 def rotor_speeds(u, p):
     """Rotor speeds w1..w4 (rad/s) from U by inverting Eq. 6 (negative w^2 clipped to 0)."""
     a = u[0] / p[_CP]
@@ -100,24 +107,59 @@ def rotor_speeds(u, p):
     return (w1, w2, w3, w4)
 
 
-@_jit
+@jit
 def gyro_speed(u, p):
     """Omega = w1 - w2 + w3 - w4 of Eq. 4 (rad/s), from the applied U."""
     w1, w2, w3, w4 = rotor_speeds(u, p)
     return w1 - w2 + w3 - w4
 
 
-@_jit
-def state_derivative(x, u, p, d, omega):
+@jit
+def angle_trig(x):
+    """(sin, cos) of roll, pitch and yaw of the 12-tuple ``x``: (s_phi, c_phi, s_theta, c_theta, s_psi, c_psi)."""
+    return (math.sin(x[0]), math.cos(x[0]), math.sin(x[2]), math.cos(x[2]), math.sin(x[4]), math.cos(x[4]))
+
+
+#: |d| up to which sincos_add takes sin d and cos d from their Taylor series (truncation error
+#: below 1e-17 there); larger increments call libm.
+SERIES_MAX = 0.25
+
+
+@jit
+def sincos_add(s, c, d):
+    """(sin(a + d), cos(a + d)) from s = sin a, c = cos a, by the angle-addition formulas.
+
+    Between RK4 stages the angles move by small increments, so sin d and cos d come from short
+    polynomials instead of libm: the RK4 step needs three libm sincos calls instead of twelve."""
+    if abs(d) <= SERIES_MAX:
+        d2 = d * d
+        sd = d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0 + d2 * (1.0 / 362880.0 + d2 * (-1.0 / 39916800.0))))))
+        # 1 - cos d, so that cos(a + d) = c - (c (1 - cos d) + s sin d) keeps the digits of c
+        vd = d2 * (0.5 + d2 * (-1.0 / 24.0 + d2 * (1.0 / 720.0 + d2 * (-1.0 / 40320.0 + d2 * (1.0 / 3628800.0 + d2 * (-1.0 / 479001600.0))))))
+        return s - (s * vd - c * sd), c - (c * vd + s * sd)
+    sd, cd = math.sin(d), math.cos(d)
+    return s * cd + c * sd, c * cd - s * sd
+
+
+@jit
+def trig_add(tr, d_phi, d_theta, d_psi):
+    """``angle_trig`` of the angles advanced by the three increments, from ``tr`` of the angles."""
+    s0, c0 = sincos_add(tr[0], tr[1], d_phi)
+    s1, c1 = sincos_add(tr[2], tr[3], d_theta)
+    s2, c2 = sincos_add(tr[4], tr[5], d_psi)
+    return (s0, c0, s1, c1, s2, c2)
+
+
+@jit
+def state_derivative(x, tr, u, p, d, omega):
     """Eq. 13 (with Eq. 5 for Ux, Uy) plus delta.
 
-    ``x`` is the 12-tuple of Eq. 10, ``u`` the applied (U1, U2, U3, U4), ``p`` the parameter
-    tuple (``load_params``), ``d`` the six acceleration disturbances, ``omega`` the gyroscopic
-    rotor speed of ``u`` (:func:`gyro_speed`).  Returns the 12-tuple dX/dt.
+    ``x`` is the 12-tuple of Eq. 10 and ``tr`` its ``angle_trig``, ``u`` the applied
+    (U1, U2, U3, U4), ``p`` the parameter tuple (``load_params``), ``d`` the six acceleration
+    disturbances, ``omega`` the gyroscopic rotor speed of ``u`` (:func:`gyro_speed`).  Returns
+    the 12-tuple dX/dt.
     """
-    sphi, cphi = math.sin(x[0]), math.cos(x[0])
-    sth, cth = math.sin(x[2]), math.cos(x[2])
-    spsi, cpsi = math.sin(x[4]), math.cos(x[4])
+    sphi, cphi, sth, cth, spsi, cpsi = tr
     ux = cphi * sth * cpsi + sphi * spsi  # Eq. 5
     uy = cphi * sth * spsi - sphi * cpsi
     u1m = u[0] / p[_M]
@@ -137,7 +179,7 @@ def state_derivative(x, u, p, d, omega):
     )
 
 
-@_jit
+@jit
 def _axpy(x, h, k):
     return (
         x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
@@ -146,7 +188,7 @@ def _axpy(x, h, k):
     )  # fmt: skip
 
 
-@_jit
+@jit
 def _lag(target, u0, f):
     return (
         target[0] + (u0[0] - target[0]) * f,
@@ -156,11 +198,11 @@ def _lag(target, u0, f):
     )
 
 
-@_jit
-def rk4_lag_step(x, u_applied, u_cmd, t, h, p, terms, i):
+@jit
+def rk4_lag_step(x, tr, u_applied, u_cmd, t, h, p, terms, i):
     """One RK4 step of Eq. 13 from (x, U_applied) under the held command U_cmd, with vehicle i's
-    disturbance terms.  Returns ``(x_next, u_applied_next)``.  With tau = 0 the applied U is
-    k U_cmd at every stage."""
+    disturbance terms; ``tr`` is ``angle_trig(x)``.  Returns ``(x_next, angle_trig(x_next),
+    u_applied_next)``.  With tau = 0 the applied U is k U_cmd at every stage."""
     k = p[_K]
     target = (k * u_cmd[0], k * u_cmd[1], k * u_cmd[2], k * u_cmd[3])
     tau = p[_TAU]
@@ -178,41 +220,42 @@ def rk4_lag_step(x, u_applied, u_cmd, t, h, p, terms, i):
     w_start = gyro_speed(u_start, p)
     w_mid = gyro_speed(u_mid, p)
     w_end = gyro_speed(u_end, p)
-    k1 = state_derivative(x, u_start, p, d_start, w_start)
-    k2 = state_derivative(_axpy(x, 0.5 * h, k1), u_mid, p, d_mid, w_mid)
-    k3 = state_derivative(_axpy(x, 0.5 * h, k2), u_mid, p, d_mid, w_mid)
-    k4 = state_derivative(_axpy(x, h, k3), u_end, p, d_end, w_end)
+    hh = 0.5 * h
+    k1 = state_derivative(x, tr, u_start, p, d_start, w_start)
+    k2 = state_derivative(_axpy(x, hh, k1), trig_add(tr, hh * k1[0], hh * k1[2], hh * k1[4]), u_mid, p, d_mid, w_mid)
+    k3 = state_derivative(_axpy(x, hh, k2), trig_add(tr, hh * k2[0], hh * k2[2], hh * k2[4]), u_mid, p, d_mid, w_mid)
+    k4 = state_derivative(_axpy(x, h, k3), trig_add(tr, h * k3[0], h * k3[2], h * k3[4]), u_end, p, d_end, w_end)
     h6 = h / 6.0
-    x_next = (
-        x[0] + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-        x[1] + h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-        x[2] + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-        x[3] + h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-        x[4] + h6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
-        x[5] + h6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
-        x[6] + h6 * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
-        x[7] + h6 * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
-        x[8] + h6 * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
-        x[9] + h6 * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
-        x[10] + h6 * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
-        x[11] + h6 * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]),
+    dx = (
+        h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        h6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+        h6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+        h6 * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+        h6 * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+        h6 * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+        h6 * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+        h6 * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+        h6 * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]),
     )
-    return x_next, u_end
+    return _axpy(x, 1.0, dx), trig_add(tr, dx[0], dx[2], dx[4]), u_end
 
 
-@_jit
+@jit
 def load_state(x, i):
     """The 12 plant states of row i of a state array as a tuple."""
     return (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7], x[i, 8], x[i, 9], x[i, 10], x[i, 11])
 
 
-@_jit
+@jit
 def load_applied(x, i):
     """The applied U1..U4 (rotor-lag states) of row i."""
     return (x[i, 12], x[i, 13], x[i, 14], x[i, 15])
 
 
-@_jit
+@jit
 def store_state(x, i, xs, us):
     for j in range(12):
         x[i, j] = xs[j]
@@ -220,7 +263,7 @@ def store_state(x, i, xs, us):
         x[i, 12 + j] = us[j]
 
 
-@_jit
+@jit
 def _rk4_one(i, x, u, t, h, p, terms, lag, out):
     xs = load_state(x, i)
     uc = (u[i, 0], u[i, 1], u[i, 2], u[i, 3])
@@ -230,7 +273,7 @@ def _rk4_one(i, x, u, t, h, p, terms, lag, out):
     else:
         ua = uc
         pi = ideal_actuators(pi)  # ideal actuators: U is applied as given
-    xn, un = rk4_lag_step(xs, ua, uc, t[i], h, pi, terms, i)
+    xn, _, un = rk4_lag_step(xs, angle_trig(xs), ua, uc, t[i], h, pi, terms, i)
     for j in range(12):
         out[i, j] = xn[j]
     if lag:
@@ -238,13 +281,13 @@ def _rk4_one(i, x, u, t, h, p, terms, lag, out):
             out[i, 12 + j] = un[j]
 
 
-@nb.njit(cache=True, parallel=True, fastmath=FASTMATH)
+@parallel_jit
 def _rk4_batch(x, u, t, h, p, terms, lag, out):
     for i in nb.prange(x.shape[0]):
         _rk4_one(i, x, u, t, h, p, terms, lag, out)
 
 
-@nb.njit(cache=True, fastmath=FASTMATH)
+@jit
 def _rk4_serial(x, u, t, h, p, terms, lag, out):
     for i in range(x.shape[0]):
         _rk4_one(i, x, u, t, h, p, terms, lag, out)
@@ -298,5 +341,6 @@ def derivative(state: np.ndarray, U: np.ndarray, params: QuadParams, t: float = 
     u = tuple(float(v) for v in np.asarray(U, dtype=np.float64).reshape(4))
     p = tuple(params.to_array())
     d = disturbance_at(stack_terms([resolve_disturbance(disturbance)]), 0, float(t))
-    return np.array(state_derivative(tuple(x), u, p, d, gyro_speed(u, p)))
+    xs = tuple(x)
+    return np.array(state_derivative(xs, angle_trig(xs), u, p, d, gyro_speed(u, p)))
 

@@ -53,6 +53,7 @@ def rollout_args(scenario_name: str = SCENARIO, dt: float = DT) -> tuple:
 
     from baselines.fuzzy import FLCCascade
     from quad_env import QuadParams, get_scenario
+    from quad_env.cascade import MEM_SIZE
     from quad_env.core import default_u_scale
     from quad_env.disturbance import stack_terms
     from quad_env.dynamics import LAG_STATE_SIZE
@@ -69,7 +70,7 @@ def rollout_args(scenario_name: str = SCENARIO, dt: float = DT) -> tuple:
     x0[:12] = sc.initial_state
     x0[12] = u_hover[0]
     logs = (np.empty((1, n + 1, LAG_STATE_SIZE)), np.empty((1, n, 4)), np.empty((1, n, 2)), np.empty(1, dtype=np.int64))
-    return (x0[None], refs[None], qp.to_array()[None], stack_terms([sc.disturbance]), spec.law, spec.gains[None],
+    return (x0[None], np.zeros((1, MEM_SIZE)), refs[None], qp.to_array()[None], stack_terms([sc.disturbance]), spec.law, spec.gains[None],
             spec.constants(dt), dt, n, np.array(DEFAULT_DIVERGENCE_LIMITS), u_hover, default_u_scale(), *logs)  # fmt: skip
 
 
@@ -197,8 +198,11 @@ def main(argv: list[str] | None = None) -> int:
         assert not log.diverged and log.t[-1] == 60.0
         sim_ms = _median_ms(lambda: quad_env.simulate(SCENARIO, controller, dt=DT), max(reps, 7))
         ra = rollout_args()
-        rollout_kernel(*ra)
-        kernel_ms = _median_ms(lambda: rollout_kernel(*ra), max(reps, 7))
+        def bare_rollout():  # fresh initial state and memory each time (the kernel advances them in place)
+            rollout_kernel(ra[0].copy(), ra[1].copy(), *ra[2:])
+
+        bare_rollout()
+        kernel_ms = _median_ms(bare_rollout, max(reps, 7))
         ok = sim_ms < REQUIRED_SCENARIO_MS
         rows.append((f"60 s scenario ({SCENARIO}, dt = {DT}): simulate(), median of {max(reps, 7)}",
                      f"{sim_ms:.2f} ms", f"< {REQUIRED_SCENARIO_MS:g} ms", _status(ok)))  # fmt: skip
