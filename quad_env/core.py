@@ -133,7 +133,7 @@ def observe(x, i, refs, j, mem, u_hover, u_scale, low, high, out):
 @jit
 def _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
                  states, u_log, angle_log, diverged_at):
-    pi = load_params(p, i)
+    pi = p[i]
     for c in range(16):
         states[i, 0, c] = x[i, c]
     diverged_at[i] = -1
@@ -229,7 +229,7 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
             mem[i, 0] = out[4]
             mem[i, 1] = out[5]
         mem_prev = (mem[i, 0], mem[i, 1])
-        _, sums = advance(x, mem, i, step[i] * n_sub, first, refs, 0, load_params(p, i), terms, law, base_gains, 0,
+        _, sums = advance(x, mem, i, step[i] * n_sub, first, refs, 0, p[i], terms, law, base_gains, 0,
                             gu, res, ud, cc, dt, n_sub, u_hover, u_scale, limits[1])
         code = limit_code(x, i, refs, i, n_sub, limits)
         if code == CODE_NONFINITE:
