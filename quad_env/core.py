@@ -18,7 +18,7 @@ import numba as nb
 import numpy as np
 
 from quad_env.cascade import _ONES6, _ZEROS6, LAW_FLC, LAW_NONE, LAW_PID, PAPER_FLC_GAINS, cascade_law, error_features, wrap_angle
-from quad_env.dynamics import angle_trig, jit, load_applied, load_params, load_state, parallel_jit, rk4_lag_step, store_state
+from quad_env.dynamics import angle_trig, jit, load_applied, load_state, parallel_jit, rk4_lag_step, store_state
 from quad_env.params import QuadParams
 
 MODE_GAINS = 0

@@ -13,6 +13,7 @@ shape ``(K, TERM_SIZE)`` built with :func:`gaussian_term` / :func:`box_term`.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -31,10 +32,8 @@ KIND_NONE = -1.0  # padding
 PULSE_CUTOFF = 8.0
 
 
-def _row_vector(rows: Sequence[str], amplitude: float | Sequence[float], argument: str) -> np.ndarray:
-    if isinstance(rows, str):
-        rows = (rows,)
-    rows = tuple(rows)
+@functools.lru_cache(maxsize=64)
+def _row_indices(rows: tuple[str, ...], argument: str) -> tuple[int, ...]:
     if not rows:
         raise ValueError(f"{argument}: rows must name at least one of {ROWS}")
     for r in rows:
@@ -42,16 +41,30 @@ def _row_vector(rows: Sequence[str], amplitude: float | Sequence[float], argumen
             raise ValueError(unknown_name_message(f"{argument} row", r, ROWS))
     if len(set(rows)) != len(rows):
         raise ValueError(f"{argument}: rows must not repeat, got {rows}")
+    return tuple(ROWS.index(r) for r in rows)
+
+
+def _row_vector(rows: Sequence[str], amplitude: float | Sequence[float], argument: str) -> np.ndarray:
+    if isinstance(rows, str):
+        rows = (rows,)
+    try:
+        idx = _row_indices(tuple(rows), argument)
+    except TypeError:  # unhashable row names
+        raise ValueError(f"{argument}: rows must be names from {ROWS}, got {rows!r}") from None
+    vec = np.zeros(6)
+    if isinstance(amplitude, (int, float)) and not isinstance(amplitude, bool):  # the common case, without arrays
+        if not math.isfinite(amplitude):
+            raise ValueError(f"{argument}: amplitude must be finite, got {amplitude}")
+        vec[list(idx)] = amplitude
+        return vec
     amp = np.asarray(amplitude, dtype=np.float64)
     if amp.ndim == 0:
-        amp = np.full(len(rows), float(amp))
-    if amp.shape != (len(rows),):
-        raise ValueError(f"{argument}: amplitude must be one number or one per row ({len(rows)}), got shape {amp.shape}")
+        amp = np.full(len(idx), float(amp))
+    if amp.shape != (len(idx),):
+        raise ValueError(f"{argument}: amplitude must be one number or one per row ({len(idx)}), got shape {amp.shape}")
     if not np.all(np.isfinite(amp)):
         raise ValueError(f"{argument}: amplitude must be finite, got {amp}")
-    vec = np.zeros(6)
-    for r, a in zip(rows, amp):
-        vec[ROWS.index(r)] = a
+    vec[list(idx)] = amp
     return vec
 
 
@@ -180,18 +193,18 @@ class RandomGusts(Disturbance):
             raise ValueError(f"RandomGusts t_max must be >= t_min ({self.t_min}), got {self.t_max!r}")
         if len(self.width) != 2 or not (0 < self.width[0] <= self.width[1]):
             raise ValueError(f"RandomGusts width must be (low, high) with 0 < low <= high, got {self.width!r}")
-        mask = _row_vector(self.rows, 1.0, "RandomGusts")
+        mask = _row_vector(self.rows, 1.0, "RandomGusts").tolist()
         rng = np.random.default_rng(int(self.seed))
         n = int(self.count)
-        u = rng.uniform(0.0, 1.0, (n, 3))  # centre, width, magnitude
-        direction = rng.normal(size=(n, 6)) * mask
-        direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-12)
-        terms = np.zeros((n, TERM_SIZE))
-        terms[:, 0] = KIND_GAUSSIAN
-        terms[:, 1], terms[:, 2] = -math.inf, math.inf
-        terms[:, 3] = self.t_min + (self.t_max - self.t_min) * u[:, 0]
-        terms[:, 4] = self.width[0] + (self.width[1] - self.width[0]) * u[:, 1]
-        terms[:, 5:] = direction * (self.amplitude * u[:, 2:3])
+        u = rng.random((n, 3)).tolist()  # centre, width, magnitude (= rng.uniform(0, 1, (n, 3)))
+        normal = rng.normal(size=(n, 6)).tolist()
+        (w_lo, w_hi), t_min, span = self.width, self.t_min, self.t_max - self.t_min
+        rows = []  # (scalar arithmetic: a handful of gusts, built at every env reset)
+        for (uc, uw, um), g in zip(u, normal):
+            direction = [a * b for a, b in zip(g, mask)]
+            scale = self.amplitude * um / max(math.sqrt(sum(a * a for a in direction)), 1e-12)
+            rows.append([KIND_GAUSSIAN, -math.inf, math.inf, t_min + span * uc, w_lo + (w_hi - w_lo) * uw, *(a * scale for a in direction)])
+        terms = np.array(rows) if rows else np.zeros((0, TERM_SIZE))
         object.__setattr__(self, "_terms", terms)
 
     def terms(self) -> np.ndarray:

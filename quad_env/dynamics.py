@@ -155,7 +155,8 @@ def state_derivative(x, tr, u, p, d, omega):
     """Eq. 13 (with Eq. 5 for Ux, Uy) plus delta.
 
     ``x`` is the 12-tuple of Eq. 10 and ``tr`` its ``angle_trig``, ``u`` the applied
-    (U1, U2, U3, U4), ``p`` the parameter tuple (``load_params``), ``d`` the six acceleration
+    (U1, U2, U3, U4), ``p`` the vehicle's parameters (its row of the (N, 20) parameter array, or
+    a tuple from ``load_params``), ``d`` the six acceleration
     disturbances, ``omega`` the gyroscopic rotor speed of ``u`` (:func:`gyro_speed`).  Returns
     the 12-tuple dX/dt.
     """

@@ -18,7 +18,7 @@ import numpy as np
 from quad_env._validation import check_array, check_number, unknown_name_message
 from quad_env.disturbance import Disturbance, GaussianPulse, NoDisturbance, RandomGusts, resolve_disturbance
 from quad_env.params import QuadParams
-from quad_env.trajectory import Ellipse, Helix, Mixture, Setpoint, check_trajectory
+from quad_env.trajectory import Ellipse, Helix, Mixture, Setpoint, SineSum, check_trajectory
 
 deg = math.radians
 
@@ -136,16 +136,16 @@ class TaskDistribution:
             raise ValueError(f"TaskDistribution gust_count must be (low, high) with 0 <= low <= high, got {self.gust_count!r}")
 
     def sample(self, rng: np.random.Generator) -> Scenario:
+        # (scalar Python arithmetic on the draws: the vector env resets envs one by one, and on
+        # arrays this small NumPy's per-call overhead is most of the cost)
         traj = self.trajectories.sample(rng)
-        ref0 = np.asarray(traj.reference(np.zeros(1)))[0]
+        ref0 = traj.start() if isinstance(traj, SineSum) else np.asarray(traj.reference(np.zeros(1)))[0].tolist()
         # one draw for the initial offsets, one for the disturbance decisions
-        u = rng.uniform(-1.0, 1.0, 9)
-        x0 = np.zeros(12)
-        x0[[6, 8, 10]] = ref0[:3] + self.position_offset * u[0:3]
-        x0[[7, 9, 11]] = self.velocity_offset * u[3:6]
-        x0[[0, 2]] = self.attitude_offset * u[6:8]
-        x0[4] = ref0[3] + self.yaw_offset * u[8]
-        d = rng.uniform(0.0, 1.0, 5)
+        u = [-1.0 + 2.0 * r for r in rng.random(9).tolist()]  # = rng.uniform(-1, 1, 9), draw for draw
+        po, vo, ao = self.position_offset, self.velocity_offset, self.attitude_offset
+        x0 = np.array([ao * u[6], 0.0, ao * u[7], 0.0, ref0[3] + self.yaw_offset * u[8], 0.0,
+                       ref0[0] + po * u[0], vo * u[3], ref0[1] + po * u[1], vo * u[4], ref0[2] + po * u[2], vo * u[5]])  # fmt: skip
+        d = rng.random(5).tolist()  # = rng.uniform(0, 1, 5)
         dist: Disturbance = NoDisturbance()
         if d[0] < self.disturbance_probability:
             lo, hi = self.gust_count

@@ -43,7 +43,10 @@ class SineSum:
     """Per axis ``c0 + c1 t + sum_k A_k sin(w_k t + p_k)``; coefficients of shape (4, 11)."""
 
     def __init__(self, coefficients: np.ndarray, name: str = "sine-sum") -> None:
-        self.coefficients = check_array("coefficients", coefficients, (4, AXIS_COEFFS))
+        if _finite_table(coefficients):  # nested lists of finite floats (the builders' form): no array checks needed
+            self.coefficients = np.array(coefficients, dtype=np.float64)
+        else:
+            self.coefficients = check_array("coefficients", coefficients, (4, AXIS_COEFFS))
         self.coefficients.setflags(write=False)
         self.name = name
 
@@ -65,29 +68,48 @@ class SineSum:
             out = out + a * w * np.cos(w * t + p)
         return out
 
+    def start(self) -> list[float]:
+        """``reference(0)`` as four floats, without array overhead (the env's resets use it)."""
+        out = []
+        for row in self.coefficients.tolist():
+            v = row[0]
+            for k in range(N_SINES):
+                v = v + row[2 + 3 * k] * math.sin(row[4 + 3 * k])
+            out.append(v)
+        return out
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"
 
 
+def _finite_table(value: object) -> bool:
+    return (isinstance(value, list) and len(value) == 4
+            and all(isinstance(r, list) and len(r) == AXIS_COEFFS and all(isinstance(v, float) and math.isfinite(v) for v in r) for r in value))  # fmt: skip
+
+
 class _Builder:
-    """Fills a (4, 11) coefficient table axis by axis."""
+    """Fills a (4, 11) coefficient table axis by axis (Python lists: cheap for the env's resets)."""
 
     AXES = {"x": 0, "y": 1, "z": 2, "psi": 3}
 
     def __init__(self) -> None:
-        self.c = np.zeros((4, AXIS_COEFFS))
+        self.rows = [[0.0] * AXIS_COEFFS for _ in range(4)]
         self.n = [0, 0, 0, 0]
 
+    @property
+    def c(self) -> list[list[float]]:
+        return self.rows
+
     def const(self, axis: str, value: float, slope: float = 0.0) -> _Builder:
-        i = self.AXES[axis]
-        self.c[i, 0] += value
-        self.c[i, 1] += slope
+        row = self.rows[self.AXES[axis]]
+        row[0] += value
+        row[1] += slope
         return self
 
     def sine(self, axis: str, amplitude: float, omega: float, phase: float) -> _Builder:
         i = self.AXES[axis]
         k = self.n[i]
-        self.c[i, 2 + 3 * k : 5 + 3 * k] = (amplitude, omega, phase)
+        self.rows[i][2 + 3 * k : 5 + 3 * k] = (amplitude, omega, phase)
         self.n[i] += 1
         return self
 
@@ -143,8 +165,9 @@ def FigureEight(  # noqa: N802 - a constructor
 # families -----------------------------------------------------------------------------------
 def _draw(rng: np.random.Generator, *bounds: Sequence[float]) -> list[float]:
     """One uniform draw in each (low, high) range, in a single generator call."""
-    lo, hi = np.array(bounds, dtype=np.float64).T
-    return rng.uniform(lo, hi).tolist()
+    # rng.uniform(lo, hi) with arrays, draw for draw (low + (high - low) * next_double), at a
+    # tenth of its cost on arrays this small
+    return [float(lo) + (float(hi) - float(lo)) * r for (lo, hi), r in zip(bounds, rng.random(len(bounds)).tolist())]
 
 
 def _check_range(name: str, bounds: Sequence[float]) -> tuple[float, float]:

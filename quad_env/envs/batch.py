@@ -99,8 +99,9 @@ class EnvBatch:
         disturbance = cfg.disturbance if cfg.disturbance is not None else scenario.disturbance
         traj = check_trajectory(scenario.trajectory)
         self.scenarios[i] = scenario
+        if vehicle is not self.vehicle[i]:  # (the rows start as config.params)
+            self.p[i] = vehicle.to_array()
         self.vehicle[i] = vehicle
-        self.p[i] = vehicle.to_array()
         self.x[i, :12] = x0
         self.x[i, 12:] = self.u_hover  # rotors start at the controller's hover thrust
         if isinstance(traj, SineSum):
