@@ -43,7 +43,7 @@ def advance(x, mem, i, n0, first, refs, r0, p, terms, law, gains, g, gu, res, ud
     """Advance vehicle i by ``n_sub`` RK4 steps of ``dt`` from substep ``n0`` (time n0 dt), the
     cascade (with gain set ``gains[g]``) or the held command ``ud`` acting before each;
     ``refs[i, r0 + j]`` is the reference at substep j (and ``r0 + n_sub`` at the end), ``p`` the
-    vehicle's parameter tuple.
+    vehicle's parameters (its row of the parameter array).
 
     Returns the last commanded U and the sums over the substeps, each taken at the end of its
     substep (so that rewards and metrics do not depend on the decimation): normalised effort
