@@ -14,7 +14,9 @@ What is measured:
     the median wall time of ``quad_env.simulate(...)`` (arrays in, FlightLog and metrics out) and,
     separately, of the bare compiled rollout (``quad_env.core.rollout_kernel`` on prepared arrays).
 (c) the batched FLC + RK4 env step (``quad_env.core.env_step_kernel``, gains mode, zero action,
-    one substep): env-steps per second at N = 1, 64, 1024, 4096, timing the kernel calls only.
+    one substep): env-steps per second at N = 1, 64, 1024, 4096, timing the kernel calls only,
+    and the CPU time per env-step summed over threads (steadier than the wall time on a shared
+    machine, whose speed can change twofold from one minute to the next).
 
 Requirements (printed beside the figures): a 60 s scenario in < 20 ms of compute; >= 4 million
 env-steps/s at N = 4096.  This is a script, not a test: timings depend on the machine.
@@ -94,14 +96,18 @@ class EnvBench:
         self.venv.reset(seed=0)
 
     def run(self) -> float:
-        """One repetition: reset, then ``steps`` env steps; the summed step time (s)."""
+        """One repetition: reset, then ``steps`` env steps; the summed step time (s).  The CPU
+        time of those steps (all threads) is kept in ``cpu_time``: on a shared machine it varies
+        much less than the wall time."""
         self.reset()
-        total = 0.0
+        total = cpu = 0.0
         for _ in range(self.steps):
             a = self.action.copy()  # the core clips actions in place
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             self.batch.step(a)
             total += time.perf_counter() - t0
+            cpu += time.process_time() - c0
+        self.cpu_time = cpu
         return total
 
     @property
@@ -211,16 +217,20 @@ def main(argv: list[str] | None = None) -> int:
 
         # (c) the batched env step
         env_reps = max(reps, 7)
-        results = {}
+        results, cpu_ns = {}, {}
         for n in BATCH_SIZES:
             bench = EnvBench(n, steps)
             bench.run()  # warm up (and first-touch the arrays)
-            t = statistics.median(bench.run() for _ in range(env_reps))
+            walls, cpus = [], []
+            for _ in range(env_reps):
+                walls.append(bench.run())
+                cpus.append(bench.cpu_time)
             assert (bench.codes == 0).all(), "the benchmark flight left the limits"
-            results[n] = n * steps / t
+            results[n] = n * steps / statistics.median(walls)
+            cpu_ns[n] = 1e9 * statistics.median(cpus) / (n * steps)
         for n in BATCH_SIZES:
             label = f"batched FLC + RK4 env step (core), N = {n}: median of {env_reps} x {steps} steps"
-            value = f"{results[n] / 1e6:.2f} M env-steps/s"
+            value = f"{results[n] / 1e6:.2f} M env-steps/s ({cpu_ns[n]:.0f} ns of CPU per env-step)"
             if n == REQUIRED_N:
                 rows.append((label, value, f">= {REQUIRED_STEPS_PER_S / 1e6:g} M/s", _status(results[n] >= REQUIRED_STEPS_PER_S)))
             else:
