@@ -57,8 +57,7 @@ def advance(x, mem, i, n0, first, refs, r0, p, terms, law, gains, g, gu, res, ud
     sx = sy = sz = spsi = scap = sabs = 0.0
     min_cos = 1.0
     cap2 = pos_cap * pos_cap
-    xs = load_state(x, i)
-    tr = angle_trig(xs)  # carried from substep to substep by rk4_lag_step
+    tr = angle_trig(load_state(x, i))  # carried from substep to substep by rk4_lag_step
     for j in range(n_sub):
         xs = load_state(x, i)
         ua = load_applied(x, i)

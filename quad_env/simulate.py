@@ -185,7 +185,7 @@ def simulate(
         u_log = np.empty((1, n, 4))
         ang = np.empty((1, n, 2))
         div = np.empty(1, dtype=np.int64)
-        rollout_serial(x0[None].copy(), np.zeros((1, MEM_SIZE)), refs[None], qp.to_array()[None], terms, spec.law, spec.gains[None],
+        rollout_serial(x0[None], np.zeros((1, MEM_SIZE)), refs[None], qp.to_array()[None], terms, spec.law, spec.gains[None],
                        spec.constants(dt), dt, n, np.array(DEFAULT_DIVERGENCE_LIMITS), u_hover, u_scale,
                        states, u_log, ang, div)
         states, u_log, ang, div_k = states[0], u_log[0], ang[0], int(div[0])

@@ -36,6 +36,14 @@ def fly(env: QuadFLCEnv, policy, recurrent: bool = False) -> tuple[np.ndarray, b
             return np.array(states), terminated, truncated
 
 
+def assert_flies_like(log, env: QuadFLCEnv, policy, recurrent: bool = False) -> None:
+    """One episode of ``policy`` on ``env`` runs to the time limit on ``log``'s states, to 1e-9."""
+    states, terminated, truncated = fly(env, policy, recurrent=recurrent)
+    assert not terminated and truncated
+    assert states.shape == log.state.shape
+    np.testing.assert_allclose(states, log.state, rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_flc_policy_in_direct_mode_reproduces_simulate(scenario):
     log = simulate(scenario, FLCCascade())
@@ -45,10 +53,7 @@ def test_flc_policy_in_direct_mode_reproduces_simulate(scenario):
     obs, _ = env.reset(seed=0)
     action, _ = policy.predict(obs)
     assert action.shape == (4,) and action.dtype == np.float64  # float64 on purpose: no rounding to float32
-    states, terminated, truncated = fly(env, policy)
-    assert not terminated and truncated
-    assert states.shape == log.state.shape
-    np.testing.assert_allclose(states, log.state, rtol=0, atol=1e-9)
+    assert_flies_like(log, env, policy)
 
 
 @pytest.mark.parametrize("control", ["gains", "residual"])
@@ -62,10 +67,7 @@ def test_flc_policy_is_the_zero_action_where_the_env_runs_the_flc(scenario, cont
     assert state is None
     assert action.shape == (6,) and action.dtype == np.float32
     np.testing.assert_array_equal(action, np.zeros(6))
-    states, terminated, truncated = fly(env, policy)
-    assert not terminated and truncated
-    assert states.shape == log.state.shape
-    np.testing.assert_allclose(states, log.state, rtol=0, atol=1e-9)
+    assert_flies_like(log, env, policy)
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
@@ -74,10 +76,7 @@ def test_pid_policy_in_direct_mode_reproduces_simulate(scenario):
     assert not log.diverged
     env = QuadFLCEnv(scenario=scenario, control="direct")
     policy = PIDPolicy(env)
-    states, terminated, truncated = fly(env, policy, recurrent=True)
-    assert not terminated and truncated
-    assert states.shape == log.state.shape
-    np.testing.assert_allclose(states, log.state, rtol=0, atol=1e-9)
+    assert_flies_like(log, env, policy, recurrent=True)
 
 
 def test_pid_policy_needs_its_state():

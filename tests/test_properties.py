@@ -21,6 +21,7 @@ from quad_env.core import default_u_scale
 from quad_env.disturbance import GaussianPulse, RandomGusts
 from quad_env.dynamics import derivative, rk4_step
 from quad_env.envs.env import QuadFLCEnv
+from quad_env.envs.render import rotation  # Eq. 1, R = Rz(psi) Ry(theta) Rx(phi) written out
 from quad_env.envs.vector import QuadFLCVectorEnv
 
 PROPERTY_SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -207,18 +208,6 @@ def test_sugeno_pd_arrays_are_bounded_and_odd(e, scale, reading):
 
 
 # --- the model and RK4 ------------------------------------------------------------------------------
-def rotation_eq1(phi: float, theta: float, psi: float) -> np.ndarray:
-    """Body to earth, Eq. 1: R = Rz(psi) Ry(theta) Rx(phi), written out."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st_ = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    return np.array([
-        [cp * ct, cp * st_ * sf - sp * cf, cp * st_ * cf + sp * sf],
-        [sp * ct, sp * st_ * sf + cp * cf, sp * st_ * cf - cp * sf],
-        [-st_, ct * sf, ct * cf],
-    ])  # fmt: skip
-
-
 def states(max_rate: float = 10.0):
     """Bounded states in Eq. 10 order: tilt within +-75 deg, rates, positions and speeds bounded."""
     tilt = st.floats(-1.3, 1.3)
@@ -249,7 +238,7 @@ def test_rk4_keeps_bounded_flights_finite_and_the_rotation_orthonormal(params, x
     for k, u in enumerate(inputs):
         x = rk4_step(x, u, dt, params, t=k * dt)
         assert np.all(np.isfinite(x)), (k, x)
-        r = rotation_eq1(x[0], x[2], x[4])
+        r = rotation(x[0], x[2], x[4])
         np.testing.assert_allclose(r @ r.T, np.eye(3), rtol=0, atol=1e-12)
         assert abs(np.linalg.det(r) - 1.0) <= 1e-12
         if lag:  # the applied U is a convex combination of its start value and the commands so far
@@ -264,5 +253,5 @@ def test_thrust_acts_along_the_body_z_axis_of_eq1(params, x, data):
     u = data.draw(bounded_inputs(params))
     dx = derivative(x, u, params)
     accel = np.array([dx[7] - params.a9 * x[7], dx[9] - params.a10 * x[9], dx[11] - params.a11 * x[11] + params.gravity])
-    thrust = rotation_eq1(x[0], x[2], x[4])[:, 2] * u[0] / params.mass
+    thrust = rotation(x[0], x[2], x[4])[:, 2] * u[0] / params.mass
     np.testing.assert_allclose(accel, thrust, rtol=0, atol=1e-12 * (1 + abs(u[0]) / params.mass))
