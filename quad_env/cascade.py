@@ -26,7 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_env.dynamics import jit
+from quad_env._jit import jit
+from quad_env.vecmath import asin, sincos
 
 LOOPS = ("z", "roll", "pitch", "yaw", "x", "y")
 LAW_FLC = 0
@@ -83,41 +84,76 @@ def sugeno_pd_array(e, de, scale, out):
 
 
 @jit
-def _law(law, row, e, de, gains, g, gu_scale, residual, mem, i, cc):
-    """Loop ``row``'s law with gain set ``gains[g]``; PID integrals live in ``mem[i, 2 + row]``."""
+def _law(law, row, e, de, g, res, integ, cc):
+    """Loop ``row``'s law with the 18 gains ``g`` (``gain_tuple``) and its output correction
+    ``res[row]``; ``integ`` is the loop's PID integral.  Returns (output, new integral)."""
     if law == LAW_FLC:
-        return gains[g, row, 2] * gu_scale * sugeno_pd_scalar(gains[g, row, 0] * e, gains[g, row, 1] * de, cc[CC_MF_SCALE]) + residual
+        return g[3 * row + 2] * sugeno_pd_scalar(g[3 * row] * e, g[3 * row + 1] * de, cc[CC_MF_SCALE]) + res[row], integ
     lim = cc[CC_INTEGRAL]
-    integ = min(max(mem[i, 2 + row] + e * cc[CC_DT], -lim), lim)
-    mem[i, 2 + row] = integ
+    integ = min(max(integ + e * cc[CC_DT], -lim), lim)
     lim = cc[CC_OUTPUT_LIMIT + row]
-    u = gu_scale * (gains[g, row, 0] * e + gains[g, row, 1] * integ + gains[g, row, 2] * de)
-    return min(max(u, -lim), lim) + residual
+    u = g[3 * row] * e + g[3 * row + 1] * integ + g[3 * row + 2] * de
+    return min(max(u, -lim), lim) + res[row], integ
 
 
 @jit
 def wrap_angle(a):
     """a wrapped to [-pi, pi); exact (a itself) for |a| < pi."""
-    if -math.pi <= a < math.pi:
-        return a
-    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+    w = a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+    return a if -math.pi <= a < math.pi else w
 
 
 @jit
-def cascade_law(law, f, tilt_cos, prev_phi_d, prev_theta_d, first, gains, g, gu, res, mem, i, cc):
+def gain_tuple(gains, g, gu):
+    """Gain set ``gains[g]`` (6, 3) as 18 numbers in LOOPS order, each loop's gains times its
+    multiplier ``gu[row]`` (the fuzzy law's output gain GU; all three PID gains)."""
+    return (
+        gains[g, 0, 0], gains[g, 0, 1], gains[g, 0, 2] * gu[0],
+        gains[g, 1, 0], gains[g, 1, 1], gains[g, 1, 2] * gu[1],
+        gains[g, 2, 0], gains[g, 2, 1], gains[g, 2, 2] * gu[2],
+        gains[g, 3, 0], gains[g, 3, 1], gains[g, 3, 2] * gu[3],
+        gains[g, 4, 0], gains[g, 4, 1], gains[g, 4, 2] * gu[4],
+        gains[g, 5, 0], gains[g, 5, 1], gains[g, 5, 2] * gu[5],
+    )  # fmt: skip
+
+
+@jit
+def pid_gain_tuple(gains, g, gu):
+    """As ``gain_tuple`` for the PID law: all three gains of a loop scaled by its multiplier."""
+    return (
+        gains[g, 0, 0] * gu[0], gains[g, 0, 1] * gu[0], gains[g, 0, 2] * gu[0],
+        gains[g, 1, 0] * gu[1], gains[g, 1, 1] * gu[1], gains[g, 1, 2] * gu[1],
+        gains[g, 2, 0] * gu[2], gains[g, 2, 1] * gu[2], gains[g, 2, 2] * gu[2],
+        gains[g, 3, 0] * gu[3], gains[g, 3, 1] * gu[3], gains[g, 3, 2] * gu[3],
+        gains[g, 4, 0] * gu[4], gains[g, 4, 1] * gu[4], gains[g, 4, 2] * gu[4],
+        gains[g, 5, 0] * gu[5], gains[g, 5, 1] * gu[5], gains[g, 5, 2] * gu[5],
+    )  # fmt: skip
+
+
+@jit
+def law_gains(law, gains, g, gu):
+    """The 18 gains the cascade of ``law`` runs with (see gain_tuple, pid_gain_tuple)."""
+    if law == LAW_PID:
+        return pid_gain_tuple(gains, g, gu)
+    return gain_tuple(gains, g, gu)
+
+
+@jit
+def cascade_law(law, f, tilt_cos, prev_phi_d, prev_theta_d, first, g, res, integ, cc):
     """One update of the cascade from the error features ``f`` (see ``error_features``) and
     ``tilt_cos`` = cos(phi) cos(theta) (which the caller has at hand).
 
-    ``gains[g]`` is the (6, 3) gain set; ``gu``/``res`` are 6-tuples: a multiplier on each loop's
-    output gain and an additive correction to each loop's output (both in LOOPS order).
-    ``first`` zeroes the desired-angle rates (no previous desired angle yet).  PID integrals are
-    read from and written to ``mem[i, 2:8]``.  Returns (U1, U2, U3, U4, phi_d, theta_d).
+    ``g`` holds the 18 gains (``law_gains``), ``res`` an additive correction to each loop's
+    output, ``integ`` the six PID integrals, ``cc`` the controller constants (a tuple, see
+    ``CascadeSpec.constants``), all in LOOPS order.  ``first`` zeroes the desired-angle rates
+    (no previous desired angle yet).  A pure function (no arrays, no libm calls), so that the
+    core's loops over vehicles vectorise.  Returns (U1, U2, U3, U4, phi_d, theta_d, new integrals).
     """
     ex, ey, ez, evx, evy, evz, epsi, edpsi, phi, theta, dphi, dtheta, spd, cpd = f
     m = cc[CC_MASS]
-    v_z = _law(law, 0, ez, evz, gains, g, gu[0], res[0], mem, i, cc)
-    v_x = _law(law, 4, ex, evx, gains, g, gu[4], res[4], mem, i, cc)
-    v_y = _law(law, 5, ey, evy, gains, g, gu[5], res[5], mem, i, cc)
+    v_z, i0 = _law(law, 0, ez, evz, g, res, integ[0], cc)
+    v_x, i4 = _law(law, 4, ex, evx, g, res, integ[4], cc)
+    v_y, i5 = _law(law, 5, ey, evy, g, res, integ[5], cc)
     # altitude with gravity compensation; the tilt factor is floored at 0.1 (84 deg) so that it
     # stays finite when the vehicle is on its side
     tilt = max(tilt_cos, 0.1)
@@ -130,37 +166,57 @@ def cascade_law(law, f, tilt_cos, prev_phi_d, prev_theta_d, first, gains, g, gu,
     uy = m * v_y / u1s
     # Eq. 7, arcsin arguments clipped to [-1, 1]
     s_phi_d = min(max(ux * spd - uy * cpd, -1.0), 1.0)
-    phi_d = math.asin(s_phi_d)
+    phi_d = asin(s_phi_d)
     c_phi_d = math.sqrt(1.0 - s_phi_d * s_phi_d)  # cos(asin(s)), >= 0
-    theta_d = math.asin(min(max((ux * cpd + uy * spd) / max(c_phi_d, 1e-9), -1.0), 1.0))
+    theta_d = asin(min(max((ux * cpd + uy * spd) / max(c_phi_d, 1e-9), -1.0), 1.0))
     lim = cc[CC_TILT]
     phi_d = min(max(phi_d, -lim), lim)
     theta_d = min(max(theta_d, -lim), lim)
-    if first:
-        dphi_d = 0.0
-        dtheta_d = 0.0
-    else:  # backward difference (PAPER_NOTES section 2: the desired-angle rates)
-        dphi_d = (phi_d - prev_phi_d) / cc[CC_DT]
-        dtheta_d = (theta_d - prev_theta_d) / cc[CC_DT]
-    u2 = _law(law, 1, phi_d - phi, dphi_d - dphi, gains, g, gu[1], res[1], mem, i, cc)
-    u3 = _law(law, 2, theta_d - theta, dtheta_d - dtheta, gains, g, gu[2], res[2], mem, i, cc)
-    u4 = _law(law, 3, epsi, edpsi, gains, g, gu[3], res[3], mem, i, cc)
-    return u1, u2, u3, u4, phi_d, theta_d
+    # backward difference (PAPER_NOTES section 2: the desired-angle rates), zero at the start
+    dphi_d = 0.0 if first else (phi_d - prev_phi_d) / cc[CC_DT]
+    dtheta_d = 0.0 if first else (theta_d - prev_theta_d) / cc[CC_DT]
+    u2, i1 = _law(law, 1, phi_d - phi, dphi_d - dphi, g, res, integ[1], cc)
+    u3, i2 = _law(law, 2, theta_d - theta, dtheta_d - dtheta, g, res, integ[2], cc)
+    u4, i3 = _law(law, 3, epsi, edpsi, g, res, integ[3], cc)
+    return u1, u2, u3, u4, phi_d, theta_d, (i0, i1, i2, i3, i4, i5)
 
 
 @jit
 def error_features(x, refs, i, j):
     """The cascade's inputs from a 12-state tuple and the reference ``refs[i, j]`` =
     ``[x_d, y_d, z_d, psi_d, dx_d, dy_d, dz_d, dpsi_d]`` (errors are X_d - X)."""
-    psi_d = refs[i, j, 3]
-    spd, cpd = math.sin(psi_d), math.cos(psi_d)
+    return features_from_ref(x, (refs[i, j, 0], refs[i, j, 1], refs[i, j, 2], refs[i, j, 3],
+                                 refs[i, j, 4], refs[i, j, 5], refs[i, j, 6], refs[i, j, 7]))
+
+
+@jit
+def features_from_ref(x, r):
+    """``error_features`` from the reference as an 8-tuple."""
+    spd, cpd = sincos(r[3])
     return (
-        refs[i, j, 0] - x[6], refs[i, j, 1] - x[8], refs[i, j, 2] - x[10],
-        refs[i, j, 4] - x[7], refs[i, j, 5] - x[9], refs[i, j, 6] - x[11],
-        wrap_angle(psi_d - x[4]), refs[i, j, 7] - x[5],
+        r[0] - x[6], r[1] - x[8], r[2] - x[10],
+        r[4] - x[7], r[5] - x[9], r[6] - x[11],
+        wrap_angle(r[3] - x[4]), r[7] - x[5],
         x[0], x[2], x[1], x[3],
         spd, cpd,
     )  # fmt: skip
+
+
+@jit
+def load_cc(cc):
+    """The controller-constant array as a tuple (constants travel as values, not memory)."""
+    return (cc[0], cc[1], cc[2], cc[3], cc[4], cc[5], cc[6], cc[7], cc[8], cc[9], cc[10], cc[11], cc[12])
+
+
+@jit
+def load_integrals(mem, i):
+    return (mem[i, 2], mem[i, 3], mem[i, 4], mem[i, 5], mem[i, 6], mem[i, 7])
+
+
+@jit
+def store_integrals(mem, i, integ):
+    for k in range(6):
+        mem[i, 2 + k] = integ[k]
 
 
 _ONES6 = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
@@ -173,19 +229,24 @@ def cascade_batch(law, feats, mem, first, gains, cc, u_out, ang_out):
     roll and pitch, i.e. the env's observation entries 0-15) with the gain set ``gains`` (6, 3).
     U goes to u_out (N, 4), the new desired (phi_d, theta_d) to ang_out (N, 2); PID integrals
     are updated in ``mem[:, 2:8]``."""
-    g3 = gains.reshape((1, 6, 3))
+    g = law_gains(law, gains.reshape((1, 6, 3)), 0, _ONES6)
+    c = load_cc(cc)
     for i in range(feats.shape[0]):
         f = (feats[i, 0], feats[i, 1], feats[i, 2], feats[i, 3], feats[i, 4], feats[i, 5], feats[i, 6],
              feats[i, 7], feats[i, 8], feats[i, 9], feats[i, 10], feats[i, 11], feats[i, 12], feats[i, 13])
-        ct = math.cos(feats[i, 8]) * math.cos(feats[i, 9])
-        u1, u2, u3, u4, pd, td = cascade_law(law, f, ct, feats[i, 14], feats[i, 15], first[i], g3, 0, _ONES6, _ZEROS6,
-                                             mem, i, cc)
-        u_out[i, 0] = u1
-        u_out[i, 1] = u2
-        u_out[i, 2] = u3
-        u_out[i, 3] = u4
-        ang_out[i, 0] = pd
-        ang_out[i, 1] = td
+        sp, cp = sincos(feats[i, 8])
+        st, ct = sincos(feats[i, 9])
+        if law == LAW_FLC:
+            out = cascade_law(LAW_FLC, f, cp * ct, feats[i, 14], feats[i, 15], first[i], g, _ZEROS6, load_integrals(mem, i), c)
+        else:
+            out = cascade_law(LAW_PID, f, cp * ct, feats[i, 14], feats[i, 15], first[i], g, _ZEROS6, load_integrals(mem, i), c)
+        store_integrals(mem, i, out[6])
+        u_out[i, 0] = out[0]
+        u_out[i, 1] = out[1]
+        u_out[i, 2] = out[2]
+        u_out[i, 3] = out[3]
+        ang_out[i, 0] = out[4]
+        ang_out[i, 1] = out[5]
 
 
 @dataclass(frozen=True)

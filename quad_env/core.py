@@ -17,9 +17,26 @@ import types
 import numba as nb
 import numpy as np
 
-from quad_env.cascade import _ONES6, _ZEROS6, LAW_FLC, LAW_NONE, LAW_PID, PAPER_FLC_GAINS, cascade_law, error_features, wrap_angle
-from quad_env.dynamics import angle_trig, jit, load_applied, load_state, parallel_jit, rk4_lag_step, store_state
+from quad_env.cascade import (
+    _ONES6,
+    _ZEROS6,
+    LAW_FLC,
+    LAW_NONE,
+    LAW_PID,
+    MEM_SIZE,
+    PAPER_FLC_GAINS,
+    cascade_law,
+    error_features,
+    features_from_ref,
+    gain_tuple,
+    law_gains,
+    load_cc,
+    load_integrals,
+    wrap_angle,
+)
+from quad_env.dynamics import angle_trig, disturbance_stages, jit, lag_factors, load_state, parallel_jit, rk4_lag_step
 from quad_env.params import QuadParams
+from quad_env.vecmath import exp
 
 MODE_GAINS = 0
 MODE_RESIDUAL = 1
@@ -38,76 +55,266 @@ def default_u_scale() -> np.ndarray:
     return 2.0 * np.array([QuadParams.paper().mass * gu[0], gu[1], gu[2], gu[3]])
 
 
+# --- the block of vehicles ------------------------------------------------------------------
+#: Vehicles are stepped in blocks of BLOCK.  A block's working state lives in one scratch row of
+#: ``ROWS * BLOCK`` numbers, structure of arrays: quantity r of lane k at ``r * BLOCK + k``.
+#: The loop over a block's lanes (:func:`substep_block`) has no calls left after inlining, no
+#: array views and only unit-stride, constant-offset memory accesses, so LLVM turns it into SIMD
+#: code (several vehicles per instruction); the loops that gather a block's inputs and scatter
+#: its results are plain scalar code.
+BLOCK = 32
+R_X = 0  # 16 rows: the 12 states, the applied U1..U4
+R_TR = 16  # 6 rows: angle_trig of the state
+R_MEM = 22  # 8 rows: previous desired roll and pitch, six PID integrals (the memory row)
+R_P = 30  # 20 rows: the vehicle's parameters
+R_LAG = 50  # 3 rows: lag_factors
+R_G = 53  # 18 rows: the cascade's gains (law_gains)
+R_RES = 71  # 6 rows: the correction added to each loop's output
+R_UD = 77  # 4 rows: the held command (direct mode)
+R_REF = 81  # 8 rows: the reference at the substep's start
+R_REF1 = 89  # 4 rows: x_d, y_d, z_d, psi_d at its end
+R_D = 93  # 18 rows: the disturbance at the three RK4 stage times
+R_FIRST = 111  # 1 row: 1.0 on the episode's first substep (the desired-angle rates are zero)
+R_SUM = 112  # 8 rows: the sums of substep_lane
+R_UC = 120  # 4 rows: the last commanded U
+ROWS = 124
+N_SUMS = 8
+
+
+#: The lane loops run over a multiple of LANE_PAD lanes (at most BLOCK), so that every vehicle
+#: is computed by the SIMD body of the loop and none by its scalar remainder: the two can round
+#: differently (fused multiply-adds), and an env must give the same bits alone and in a vector
+#: env.  Lanes past the last vehicle fly a benign vehicle (see block_scratch) that nobody reads.
+LANE_PAD = 8
+
+
+def block_scratch(n: int) -> np.ndarray:
+    """The scratch the kernels need for n vehicles (one row per block of BLOCK lanes).  Every lane
+    starts as the paper's vehicle hovering at the origin under the paper FLC, so that the padding
+    lanes of the last block compute finite numbers."""
+    s = np.zeros(((n + BLOCK - 1) // BLOCK, ROWS, BLOCK))
+    qp = QuadParams.paper()
+    s[:, R_P : R_P + 20] = qp.to_array()[None, :, None]
+    s[:, R_X + 12] = qp.hover_thrust
+    s[:, R_G : R_G + 18] = PAPER_FLC_GAINS.reshape(18)[None, :, None]
+    s[:, R_SUM + 7] = 1.0
+    return s.reshape(s.shape[0], ROWS * BLOCK)
+
+
 @jit
-def advance(x, mem, i, n0, first, refs, r0, p, terms, law, gains, g, gu, res, ud, cc, dt, n_sub, u_hover, u_scale, pos_cap):
-    """Advance vehicle i by ``n_sub`` RK4 steps of ``dt`` from substep ``n0`` (time n0 dt), the
-    cascade (with gain set ``gains[g]``) or the held command ``ud`` acting before each;
-    ``refs[i, r0 + j]`` is the reference at substep j (and ``r0 + n_sub`` at the end), ``p`` the
-    vehicle's parameters (its row of the parameter array).
+def padded_lanes(nl):
+    """The number of lanes a block of nl vehicles computes (see LANE_PAD)."""
+    return min(BLOCK, (nl + LANE_PAD - 1) // LANE_PAD * LANE_PAD)
 
-    Returns the last commanded U and the sums over the substeps, each taken at the end of its
-    substep (so that rewards and metrics do not depend on the decimation): normalised effort
-    ``|(U - U_hover) / u_scale|^2``, e_x^2, e_y^2, e_z^2, e_psi^2, min(|e_pos|^2, pos_cap^2),
-    |e_pos|, and the smallest cos(tilt) = cos(phi) cos(theta).
 
-    Everything is indexed, not sliced: array views inside a parallel loop cost atomic
-    reference counts shared between threads."""
-    uc = ud
-    effort = 0.0
-    sx = sy = sz = spsi = scap = sabs = 0.0
-    min_cos = 1.0
-    cap2 = pos_cap * pos_cap
-    tr = angle_trig(load_state(x, i))  # carried from substep to substep by rk4_lag_step
-    for j in range(n_sub):
-        xs = load_state(x, i)
-        ua = load_applied(x, i)
-        if law != LAW_NONE:
-            f = error_features(xs, refs, i, r0 + j)
-            ct = tr[1] * tr[3]
-            # the law as a constant in each call, so that the compiler drops the other law's code
-            if law == LAW_FLC:
-                out = cascade_law(LAW_FLC, f, ct, mem[i, 0], mem[i, 1], first and j == 0, gains, g, gu, res, mem, i, cc)
-            else:
-                out = cascade_law(LAW_PID, f, ct, mem[i, 0], mem[i, 1], first and j == 0, gains, g, gu, res, mem, i, cc)
-            mem[i, 0] = out[4]
-            mem[i, 1] = out[5]
-            uc = (out[0], out[1], out[2], out[3])
-        e0 = (uc[0] - u_hover[0]) / u_scale[0]
-        e1 = (uc[1] - u_hover[1]) / u_scale[1]
-        e2 = (uc[2] - u_hover[2]) / u_scale[2]
-        e3 = (uc[3] - u_hover[3]) / u_scale[3]
-        effort += e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
-        xn, tr, un = rk4_lag_step(xs, tr, ua, uc, (n0 + j) * dt, dt, p, terms, i)
-        store_state(x, i, xn, un)
-        r = r0 + j + 1
-        ex, ey, ez = refs[i, r, 0] - xn[6], refs[i, r, 1] - xn[8], refs[i, r, 2] - xn[10]
-        epsi = wrap_angle(refs[i, r, 3] - xn[4])
-        e2 = ex * ex + ey * ey + ez * ez
-        sx += ex * ex
-        sy += ey * ey
-        sz += ez * ez
-        spsi += epsi * epsi
-        scap += min(e2, cap2)
-        sabs += math.sqrt(e2)
-        min_cos = min(min_cos, tr[1] * tr[3])
-    return uc, (effort, sx, sy, sz, spsi, scap, sabs, min_cos)
+@jit
+def _at(r, k):
+    """Index of row r, lane k in a block's scratch.  Unsigned, so that numba emits no negative
+    index wraparound: that keeps the address affine in k, which the vectoriser needs."""
+    return np.uint64(r * BLOCK + k)
+
+
+@jit
+def _r4(s, r, k):
+    return (s[_at(r, k)], s[_at(r + 1, k)], s[_at(r + 2, k)], s[_at(r + 3, k)])
+
+
+@jit
+def _r6(s, r, k):
+    return (s[_at(r, k)], s[_at(r + 1, k)], s[_at(r + 2, k)], s[_at(r + 3, k)], s[_at(r + 4, k)],
+            s[_at(r + 5, k)])  # fmt: skip
+
+
+@jit
+def _r12(s, r, k):
+    a, b = _r6(s, r, k), _r6(s, r + 6, k)
+    return (a[0], a[1], a[2], a[3], a[4], a[5], b[0], b[1], b[2], b[3], b[4], b[5])
+
+
+@jit
+def _r18(s, r, k):
+    a, b, c = _r6(s, r, k), _r6(s, r + 6, k), _r6(s, r + 12, k)
+    return (a[0], a[1], a[2], a[3], a[4], a[5], b[0], b[1], b[2], b[3], b[4], b[5],
+            c[0], c[1], c[2], c[3], c[4], c[5])  # fmt: skip
+
+
+@jit
+def _r20(s, r, k):
+    a, b = _r18(s, r, k), (s[_at(r + 18, k)], s[_at(r + 19, k)])
+    return (a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11], a[12], a[13], a[14], a[15],
+            a[16], a[17], b[0], b[1])  # fmt: skip
+
+
+@jit
+def _w4(s, r, k, v):
+    s[_at(r, k)] = v[0]
+    s[_at(r + 1, k)] = v[1]
+    s[_at(r + 2, k)] = v[2]
+    s[_at(r + 3, k)] = v[3]
+
+
+@jit
+def _w6(s, r, k, v):
+    s[_at(r, k)] = v[0]
+    s[_at(r + 1, k)] = v[1]
+    s[_at(r + 2, k)] = v[2]
+    s[_at(r + 3, k)] = v[3]
+    s[_at(r + 4, k)] = v[4]
+    s[_at(r + 5, k)] = v[5]
+
+
+@jit
+def substep_lane(law, s, k, dt, cc, u_hover, u_scale, cap2):
+    """Lane k of a block (scratch ``s``) by one RK4 step of ``dt``: the cascade of ``law`` (or,
+    for LAW_NONE, the held command) acts first.  Adds to the lane's sums, each taken at the end
+    of the substep (so that rewards and metrics do not depend on the decimation): normalised
+    effort ``|(U - U_hover) / u_scale|^2``, e_x^2, e_y^2, e_z^2, e_psi^2, min(|e_pos|^2, cap2),
+    |e_pos|, and the smallest cos(tilt) = cos(phi) cos(theta)."""
+    xs = _r12(s, R_X, k)
+    ua = _r4(s, R_X + 12, k)
+    tr = _r6(s, R_TR, k)
+    p = _r20(s, R_P, k)
+    if law == LAW_NONE:
+        uc = _r4(s, R_UD, k)
+    else:
+        f = features_from_ref(xs, (s[_at(R_REF, k)], s[_at(R_REF + 1, k)], s[_at(R_REF + 2, k)],
+                                   s[_at(R_REF + 3, k)], s[_at(R_REF + 4, k)], s[_at(R_REF + 5, k)],
+                                   s[_at(R_REF + 6, k)], s[_at(R_REF + 7, k)]))  # fmt: skip
+        out = cascade_law(law, f, tr[1] * tr[3], s[_at(R_MEM, k)], s[_at(R_MEM + 1, k)], s[_at(R_FIRST, k)] != 0.0,
+                          _r18(s, R_G, k), _r6(s, R_RES, k), _r6(s, R_MEM + 2, k), cc)
+        s[_at(R_MEM, k)] = out[4]
+        s[_at(R_MEM + 1, k)] = out[5]
+        _w6(s, R_MEM + 2, k, out[6])
+        uc = (out[0], out[1], out[2], out[3])
+    e0 = (uc[0] - u_hover[0]) / u_scale[0]
+    e1 = (uc[1] - u_hover[1]) / u_scale[1]
+    e2 = (uc[2] - u_hover[2]) / u_scale[2]
+    e3 = (uc[3] - u_hover[3]) / u_scale[3]
+    d = (_r6(s, R_D, k), _r6(s, R_D + 6, k), _r6(s, R_D + 12, k))
+    lag = (s[_at(R_LAG, k)], s[_at(R_LAG + 1, k)], s[_at(R_LAG + 2, k)])
+    xn, trn, un = rk4_lag_step(xs, tr, ua, uc, dt, p, lag, d)
+    _w6(s, R_X, k, xn[:6])
+    _w6(s, R_X + 6, k, xn[6:])
+    _w4(s, R_X + 12, k, un)
+    _w4(s, R_UC, k, uc)
+    _w6(s, R_TR, k, trn)
+    ex = s[_at(R_REF1, k)] - xn[6]
+    ey = s[_at(R_REF1 + 1, k)] - xn[8]
+    ez = s[_at(R_REF1 + 2, k)] - xn[10]
+    epsi = wrap_angle(s[_at(R_REF1 + 3, k)] - xn[4])
+    ep2 = ex * ex + ey * ey + ez * ez
+    s[_at(R_SUM, k)] += e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+    s[_at(R_SUM + 1, k)] += ex * ex
+    s[_at(R_SUM + 2, k)] += ey * ey
+    s[_at(R_SUM + 3, k)] += ez * ez
+    s[_at(R_SUM + 4, k)] += epsi * epsi
+    s[_at(R_SUM + 5, k)] += min(ep2, cap2)
+    s[_at(R_SUM + 6, k)] += math.sqrt(ep2)
+    s[_at(R_SUM + 7, k)] = min(s[_at(R_SUM + 7, k)], trn[1] * trn[3])
+
+
+@jit
+def substep_block(law, s, nl, dt, cc, u_hover, u_scale, cap2):
+    """Lanes 0..nl-1 of a block by one substep (the law as a constant in each loop, so that the
+    compiler keeps only that law's code in it)."""
+    if law == LAW_FLC:
+        for k in range(nl):
+            substep_lane(LAW_FLC, s, k, dt, cc, u_hover, u_scale, cap2)
+    elif law == LAW_PID:
+        for k in range(nl):
+            substep_lane(LAW_PID, s, k, dt, cc, u_hover, u_scale, cap2)
+    else:
+        for k in range(nl):
+            substep_lane(LAW_NONE, s, k, dt, cc, u_hover, u_scale, cap2)
+
+
+@jit
+def load_lane(s, k, x, mem, p, i, dt):
+    """Vehicle i's state, memory and parameters into lane k (and the trig and lag factors that
+    follow from them); the sums start at zero (min cos(tilt) at 1)."""
+    B = BLOCK
+    for c in range(16):
+        s[(R_X + c) * B + k] = x[i, c]
+    tr = angle_trig(load_state(x, i))
+    for c in range(6):
+        s[(R_TR + c) * B + k] = tr[c]
+    for c in range(MEM_SIZE):
+        s[(R_MEM + c) * B + k] = mem[i, c]
+    for c in range(20):
+        s[(R_P + c) * B + k] = p[i, c]
+    lag = lag_factors(p[i], dt)
+    for c in range(3):
+        s[(R_LAG + c) * B + k] = lag[c]
+    for c in range(N_SUMS):
+        s[(R_SUM + c) * B + k] = 0.0
+    s[(R_SUM + 7) * B + k] = 1.0
+
+
+@jit
+def set_lane_gains(s, k, g, res):
+    B = BLOCK
+    for c in range(18):
+        s[(R_G + c) * B + k] = g[c]
+    for c in range(6):
+        s[(R_RES + c) * B + k] = res[c]
+
+
+@jit
+def set_lane_substep(s, k, refs, i, j, terms, t, dt, first):
+    """Lane k's inputs of one substep: vehicle i's references ``refs[i, j]`` and
+    ``refs[i, j + 1]``, its disturbance at the stage times from t, the first-substep flag."""
+    B = BLOCK
+    for c in range(8):
+        s[(R_REF + c) * B + k] = refs[i, j, c]
+    for c in range(4):
+        s[(R_REF1 + c) * B + k] = refs[i, j + 1, c]
+    d = disturbance_stages(terms, i, t, dt)
+    for a in range(3):
+        for c in range(6):
+            s[(R_D + 6 * a + c) * B + k] = d[a][c]
+    s[R_FIRST * B + k] = 1.0 if first else 0.0
+
+
+@jit
+def store_lane(s, k, x, mem, i):
+    """Lane k's state and memory back to vehicle i's rows."""
+    B = BLOCK
+    for c in range(16):
+        x[i, c] = s[(R_X + c) * B + k]
+    for c in range(MEM_SIZE):
+        mem[i, c] = s[(R_MEM + c) * B + k]
+
+
+@jit
+def lane_state(s, k):
+    """Lane k's 16 state columns as a tuple."""
+    a, b = _r12(s, R_X, k), _r4(s, R_X + 12, k)
+    return (a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11], b[0], b[1], b[2], b[3])
+
+
+@jit
+def state_code(xs, ref, limits):
+    """Termination code of a 16-tuple state against the reference position ``ref`` (x_d, y_d, z_d)
+    and ``limits = (max_tilt_rad, max_position_error_m)``."""
+    total = 0.0
+    for k in range(16):
+        total += xs[k]
+    if not math.isfinite(total):  # any NaN or inf (or a state so large its sum overflows)
+        return CODE_NONFINITE
+    if abs(xs[0]) > limits[0] or abs(xs[2]) > limits[0]:
+        return CODE_TILT
+    ex, ey, ez = ref[0] - xs[6], ref[1] - xs[8], ref[2] - xs[10]
+    if ex * ex + ey * ey + ez * ez > limits[1] * limits[1]:
+        return CODE_POSITION
+    return CODE_OK
 
 
 @jit
 def limit_code(x, i, refs, r, j, limits):
-    """Termination code of state row i against reference ``refs[r, j]`` and
-    ``limits = (max_tilt_rad, max_position_error_m)``."""
-    total = 0.0
-    for k in range(x.shape[1]):
-        total += x[i, k]
-    if not math.isfinite(total):  # any NaN or inf (or a state so large its sum overflows)
-        return CODE_NONFINITE
-    if abs(x[i, 0]) > limits[0] or abs(x[i, 2]) > limits[0]:
-        return CODE_TILT
-    ex, ey, ez = refs[r, j, 0] - x[i, 6], refs[r, j, 1] - x[i, 8], refs[r, j, 2] - x[i, 10]
-    if ex * ex + ey * ey + ez * ez > limits[1] * limits[1]:
-        return CODE_POSITION
-    return CODE_OK
+    """Termination code of state row i against reference ``refs[r, j]`` (see state_code)."""
+    xs = (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7], x[i, 8], x[i, 9], x[i, 10],
+          x[i, 11], x[i, 12], x[i, 13], x[i, 14], x[i, 15])  # fmt: skip
+    return state_code(xs, (refs[r, j, 0], refs[r, j, 1], refs[r, j, 2]), limits)
 
 
 @jit
@@ -130,70 +337,80 @@ def observe(x, i, refs, j, mem, u_hover, u_scale, low, high, out):
 
 
 @jit
-def _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
-                 states, u_log, angle_log, diverged_at):
-    pi = p[i]
-    for c in range(16):
-        states[i, 0, c] = x[i, c]
-    diverged_at[i] = -1
-    if limit_code(x, i, refs, i, 0, limits) != CODE_OK:
-        diverged_at[i] = 0
-    for k in range(n_steps):
-        if diverged_at[i] >= 0:
-            for c in range(16):
-                states[i, k + 1, c] = np.nan
-            for c in range(4):
-                u_log[i, k, c] = np.nan
-            angle_log[i, k, 0] = np.nan
-            angle_log[i, k, 1] = np.nan
-            continue
-        uc, _ = advance(x, mem, i, k, k == 0, refs, k, pi, terms, law, gains, i, _ONES6, _ZEROS6,
-                        (0.0, 0.0, 0.0, 0.0), cc, dt, 1, u_hover, u_scale, limits[1])
-        for c in range(4):
-            u_log[i, k, c] = uc[c]
-        angle_log[i, k, 0] = mem[i, 0]
-        angle_log[i, k, 1] = mem[i, 1]
+def _rollout_block(b, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
+                   states, u_log, angle_log, diverged_at, scratch):
+    s = scratch[b]
+    lo = b * BLOCK
+    nl = min(BLOCK, x.shape[0] - lo)
+    B = BLOCK
+    for k in range(nl):
+        i = lo + k
         for c in range(16):
-            states[i, k + 1, c] = x[i, c]
-        if limit_code(x, i, refs, i, k + 1, limits) != CODE_OK:
-            diverged_at[i] = k + 1
+            states[i, 0, c] = x[i, c]
+        diverged_at[i] = -1
+        if limit_code(x, i, refs, i, 0, limits) != CODE_OK:
+            diverged_at[i] = 0
+        load_lane(s, k, x, mem, p, i, dt)
+        set_lane_gains(s, k, law_gains(law, gains, i, _ONES6), _ZEROS6)
+    cap2 = limits[1] * limits[1]
+    for step in range(n_steps):
+        for k in range(nl):
+            set_lane_substep(s, k, refs, lo + k, step, terms, step * dt, dt, step == 0)
+        substep_block(law, s, padded_lanes(nl), dt, cc, u_hover, u_scale, cap2)
+        for k in range(nl):
+            i = lo + k
+            if diverged_at[i] >= 0:  # a diverged vehicle keeps being integrated; its log is NaN
+                for c in range(16):
+                    states[i, step + 1, c] = np.nan
+                for c in range(4):
+                    u_log[i, step, c] = np.nan
+                angle_log[i, step, 0] = np.nan
+                angle_log[i, step, 1] = np.nan
+                continue
+            for c in range(4):
+                u_log[i, step, c] = s[(R_UC + c) * B + k]
+            angle_log[i, step, 0] = s[R_MEM * B + k]
+            angle_log[i, step, 1] = s[(R_MEM + 1) * B + k]
+            store_lane(s, k, x, mem, i)
+            for c in range(16):
+                states[i, step + 1, c] = x[i, c]
+            if limit_code(x, i, refs, i, step + 1, limits) != CODE_OK:
+                diverged_at[i] = step + 1
 
 
 @parallel_jit
 def rollout_kernel(x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
-                   states, u_log, angle_log, diverged_at):
+                   states, u_log, angle_log, diverged_at, scratch):
     """Fly N vehicles for ``n_steps`` control steps of one substep each (simulate()).
 
-    ``x`` (N, 16) holds the initial states and is advanced in place; ``mem`` (N, MEM_SIZE) is the
-    cascade memory (zeros at the start).  ``refs`` (N, T+1, 8), ``gains`` (N, 6, 3).  Logs states
+    ``x`` (N, 16) holds the initial states and is advanced in place (up to each vehicle's
+    divergence); ``mem`` (N, MEM_SIZE) is the cascade memory (zeros at the start); ``scratch``
+    is ``block_scratch(N)``.  ``refs`` (N, T+1, 8), ``gains`` (N, 6, 3).  Logs states
     (N, T+1, 16), commanded U (N, T, 4) and desired (phi_d, theta_d) (N, T, 2).  A vehicle that
-    leaves ``limits`` stops; its remaining log rows are NaN and ``diverged_at`` holds the index of
-    the first bad state (-1 if it never diverged).  ``rollout_serial`` is the same on one thread
-    (simulate()'s one flight)."""
-    for i in nb.prange(x.shape[0]):
-        _rollout_one(i, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, u_hover, u_scale,
-                     states, u_log, angle_log, diverged_at)
+    leaves ``limits`` stops; its remaining log rows are NaN and ``diverged_at`` holds the index
+    of the first bad state (-1 if it never diverged).  ``rollout_serial`` is the same on one
+    thread (simulate()'s one flight)."""
+    c = load_cc(cc)
+    uh = (u_hover[0], u_hover[1], u_hover[2], u_hover[3])
+    us = (u_scale[0], u_scale[1], u_scale[2], u_scale[3])
+    for b in nb.prange(scratch.shape[0]):
+        _rollout_block(b, x, mem, refs, p, terms, law, gains, c, dt, n_steps, limits, uh, us,
+                       states, u_log, angle_log, diverged_at, scratch)
 
 
-@parallel_jit
-def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
-                    n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                    obs, reward, reward_terms, codes, trunc, acc):
-    """One env step of N envs (the vector env and the single env, N = 1).
-
-    ``step`` (N,) is each env's env-step index and ``n_steps`` its episode length; ``refs``
-    (N, n_sub + 1, 8) the references at the substeps and at the end of the step, filled here from
-    ``coefs`` unless ``custom[i]`` (then the caller filled them; for step 0, ``reset_vehicle``
-    did); ``base_gains`` (1, 6, 3);
-    ``weights`` = (position, yaw, effort, smoothness, termination).  Writes observations
-    (N, OBS_SIZE), rewards (N,) and their five terms (N, 5), termination codes (N,), the
-    time-limit flags (N,) (``step`` is advanced here), and
-    accumulates the episode metrics in ``acc`` (N, 7) = ISE x, y, z, psi, IAE position, effort,
-    min cos(tilt) (start it at 1).  A non-finite state is rolled back to the last finite one (so observations
-    stay finite)."""
+@jit
+def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc,
+               dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+               obs, reward, reward_terms, codes, trunc, acc, scratch):
+    s = scratch[b]
+    lo = b * BLOCK
+    nl = min(BLOCK, x.shape[0] - lo)
+    B = BLOCK
     n_act = action.shape[1]
     dte = dt * n_sub
-    for i in nb.prange(x.shape[0]):
+    law = LAW_NONE if mode == MODE_DIRECT else LAW_FLC  # the env's cascade is the FLC
+    for k in range(nl):
+        i = lo + k
         for j in range(n_act):  # finite actions outside [-1, 1] are clipped (the caller owns this array)
             action[i, j] = min(max(action[i, j], -1.0), 1.0)
         if not custom[i] and step[i] > 0:  # (step 0's references were written at reset)
@@ -201,45 +418,46 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
             for c in range(refs.shape[2]):
                 refs[i, 0, c] = refs[i, n_sub, c]
             sine_sum_row(coefs, i, step[i], 1, n_sub, dt, refs)
-        first = step[i] == 0
-        x_prev = load_state(x, i)
-        u_prev = load_applied(x, i)
-        gu = _ONES6
-        res = _ZEROS6
-        ud = (0.0, 0.0, 0.0, 0.0)
-        law = LAW_FLC
         if mode == MODE_GAINS:
             r = log_gain_range
-            gu = (math.exp(action[i, 0] * r), math.exp(action[i, 1] * r), math.exp(action[i, 2] * r),
-                  math.exp(action[i, 3] * r), math.exp(action[i, 4] * r), math.exp(action[i, 5] * r))
+            gu = (exp(action[i, 0] * r), exp(action[i, 1] * r), exp(action[i, 2] * r),
+                  exp(action[i, 3] * r), exp(action[i, 4] * r), exp(action[i, 5] * r))
+            set_lane_gains(s, k, law_gains(law, base_gains, 0, gu), _ZEROS6)
         elif mode == MODE_RESIDUAL:
-            s = residual_scale
-            res = (action[i, 0] * s * base_gains[0, 0, 2], action[i, 1] * s * base_gains[0, 1, 2],
-                   action[i, 2] * s * base_gains[0, 2, 2], action[i, 3] * s * base_gains[0, 3, 2],
-                   action[i, 4] * s * base_gains[0, 4, 2], action[i, 5] * s * base_gains[0, 5, 2])
+            q = residual_scale
+            res = (action[i, 0] * q * base_gains[0, 0, 2], action[i, 1] * q * base_gains[0, 1, 2],
+                   action[i, 2] * q * base_gains[0, 2, 2], action[i, 3] * q * base_gains[0, 3, 2],
+                   action[i, 4] * q * base_gains[0, 4, 2], action[i, 5] * q * base_gains[0, 5, 2])
+            set_lane_gains(s, k, law_gains(law, base_gains, 0, _ONES6), res)
         else:
-            law = LAW_NONE
             ud = (u_hover[0] + action[i, 0] * u_scale[0], u_hover[1] + action[i, 1] * u_scale[1],
                   u_hover[2] + action[i, 2] * u_scale[2], u_hover[3] + action[i, 3] * u_scale[3])
+            for c in range(4):
+                s[(R_UD + c) * B + k] = ud[c]
             # the base cascade's desired angles, kept for the observation (its memory)
-            f = error_features(x_prev, refs, i, 0)
-            ct = math.cos(x_prev[0]) * math.cos(x_prev[2])
-            out = cascade_law(LAW_FLC, f, ct, mem[i, 0], mem[i, 1], first, base_gains, 0, _ONES6, _ZEROS6, mem, i, cc)
+            xs = load_state(x, i)
+            tr = angle_trig(xs)
+            out = cascade_law(LAW_FLC, error_features(xs, refs, i, 0), tr[1] * tr[3], mem[i, 0], mem[i, 1], step[i] == 0,
+                              gain_tuple(base_gains, 0, _ONES6), _ZEROS6, load_integrals(mem, i), cc)
             mem[i, 0] = out[4]
             mem[i, 1] = out[5]
-        mem_prev = (mem[i, 0], mem[i, 1])
-        _, sums = advance(x, mem, i, step[i] * n_sub, first, refs, 0, p[i], terms, law, base_gains, 0,
-                            gu, res, ud, cc, dt, n_sub, u_hover, u_scale, limits[1])
-        code = limit_code(x, i, refs, i, n_sub, limits)
-        if code == CODE_NONFINITE:
-            store_state(x, i, x_prev, u_prev)
-            # the cascade's desired angles too: the observation reads them (entries 14-15)
-            mem[i, 0], mem[i, 1] = mem_prev
+        load_lane(s, k, x, mem, p, i, dt)
+    cap2 = limits[1] * limits[1]
+    for j in range(n_sub):
+        for k in range(nl):
+            i = lo + k
+            set_lane_substep(s, k, refs, i, j, terms, (step[i] * n_sub + j) * dt, dt, step[i] == 0 and j == 0)
+        substep_block(law, s, padded_lanes(nl), dt, cc, u_hover, u_scale, cap2)
+    lim2 = limits[1] * limits[1]
+    for k in range(nl):
+        i = lo + k
+        code = state_code(lane_state(s, k), (refs[i, n_sub, 0], refs[i, n_sub, 1], refs[i, n_sub, 2]), limits)
+        if code != CODE_NONFINITE:  # a non-finite state is dropped: the env keeps its last finite one
+            store_lane(s, k, x, mem, i)
         codes[i] = code
         observe(x, i, refs, n_sub, mem, u_hover, u_scale, obs_low, obs_high, obs)
         # reward terms (see RewardWeights): integrals over the env step at the dt resolution
-        effort, sx, sy, sz, spsi, scap, sabs, min_cos = sums
-        lim2 = limits[1] * limits[1]
+        effort, sx, sy, sz, spsi, scap, sabs, min_cos = _r6(s, R_SUM, k) + (s[(R_SUM + 6) * B + k], s[(R_SUM + 7) * B + k])
         if code == CODE_NONFINITE:  # the error sums are not finite: charge the limits
             sx, sy, sz, spsi, sabs, min_cos = lim2 * n_sub, lim2 * n_sub, lim2 * n_sub, 0.0, limits[1] * n_sub, -1.0
             scap = lim2 * n_sub
@@ -256,8 +474,7 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
         r_smooth = -dte * weights[3] * da
         r_term = 0.0
         if code != CODE_OK:
-            remaining = max(n_steps[i] - step[i] - 1, 0) * dte
-            r_term = -weights[4] * weights[0] * lim2 * remaining
+            r_term = termination_penalty(n_steps[i] - step[i] - 1, dte, weights, limits)
         reward_terms[i, 0] = r_pos
         reward_terms[i, 1] = r_yaw
         reward_terms[i, 2] = r_eff
@@ -276,6 +493,38 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
             prev_action[i, j] = action[i, j]
         step[i] += 1
         trunc[i] = code == CODE_OK and step[i] >= n_steps[i]
+
+
+@jit
+def termination_penalty(remaining_steps, dte, weights, limits):
+    """The termination term of the reward: the position term at the limit for every remaining
+    second of the episode, times ``weights[4]``."""
+    return -weights[4] * weights[0] * limits[1] * limits[1] * max(remaining_steps, 0) * dte
+
+
+@parallel_jit
+def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
+                    n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+                    obs, reward, reward_terms, codes, trunc, acc, scratch):
+    """One env step of N envs (the vector env and the single env, N = 1).
+
+    ``step`` (N,) is each env's env-step index and ``n_steps`` its episode length; ``refs``
+    (N, n_sub + 1, 8) the references at the substeps and at the end of the step, filled here from
+    ``coefs`` unless ``custom[i]`` (then the caller filled them; for step 0, ``reset_vehicle``
+    did); ``base_gains`` (1, 6, 3); ``scratch`` is ``block_scratch(N)``;
+    ``weights`` = (position, yaw, effort, smoothness, termination).  Writes observations
+    (N, OBS_SIZE), rewards (N,) and their five terms (N, 5), termination codes (N,), the
+    time-limit flags (N,) (``step`` is advanced here), and
+    accumulates the episode metrics in ``acc`` (N, 7) = ISE x, y, z, psi, IAE position, effort,
+    min cos(tilt) (start it at 1).  A non-finite state is rolled back to the last finite one (so observations
+    stay finite)."""
+    c = load_cc(cc)
+    uh = (u_hover[0], u_hover[1], u_hover[2], u_hover[3])
+    us = (u_scale[0], u_scale[1], u_scale[2], u_scale[3])
+    for b in nb.prange(scratch.shape[0]):
+        _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, c,
+                   dt, n_sub, uh, us, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+                   obs, reward, reward_terms, codes, trunc, acc, scratch)
 
 
 def _serial_twin(kernel, name: str):
@@ -320,8 +569,9 @@ def reset_memory(x, i, refs, gains, cc, mem):
     for k in range(mem.shape[1]):
         mem[i, k] = 0.0
     xs = load_state(x, i)
-    f = error_features(xs, refs, i, 0)
-    out = cascade_law(LAW_FLC, f, math.cos(xs[0]) * math.cos(xs[2]), 0.0, 0.0, True, gains, 0, _ONES6, _ZEROS6, mem, i, cc)
+    tr = angle_trig(xs)
+    out = cascade_law(LAW_FLC, error_features(xs, refs, i, 0), tr[1] * tr[3], 0.0, 0.0, True, gain_tuple(gains, 0, _ONES6),
+                      _ZEROS6, _ZEROS6, load_cc(cc))
     mem[i, 0] = out[4]
     mem[i, 1] = out[5]
 

@@ -19,8 +19,10 @@ import math
 import numba as nb
 import numpy as np
 
+from quad_env._jit import CORE_OPTIONS, FASTMATH, PARALLEL_MIN, jit, parallel_jit  # noqa: F401 (re-exported)
 from quad_env.disturbance import PULSE_CUTOFF, Disturbance, resolve_disturbance, stack_terms
 from quad_env.params import QuadParams
+from quad_env.vecmath import exp, sincos
 
 # indices into QuadParams.to_array()
 _A1, _A2, _A3, _A4, _A5, _A6, _A7, _A8, _A9, _A10, _A11 = range(11)
@@ -29,23 +31,6 @@ _B1, _B2, _B3, _M, _G, _CP, _CD, _K, _TAU = range(11, 20)
 STATE_NAMES = ("phi", "dphi", "theta", "dtheta", "psi", "dpsi", "x", "dx", "y", "dy", "z", "dz")
 STATE_SIZE = 12
 LAG_STATE_SIZE = 16  # the 12 states of Eq. 10, then the applied U1..U4 (the rotor-lag states)
-
-#: fastmath flags that keep IEEE NaN/inf semantics (the divergence checks rely on them): fused
-#: multiply-add, reciprocal, no signed zeros.  Contraction can differ in the last bit between
-#: two call sites of one function (sugeno_pd on a scalar and on an array); the envs and
-#: simulate() run the same compiled kernels, so they agree exactly.
-FASTMATH = {"contract", "arcp", "nsz"}
-#: Below this many vehicles the serial kernels are used: waking the thread pool costs more than
-#: it saves, and on a busy machine a woken thread can wait a whole scheduler slice.
-PARALLEL_MIN = 256
-#: numba options of every function of the core.  ``_nrt=False`` compiles without numba's
-#: reference-counting runtime: the core never allocates (callers pass every array in), and
-#: without the runtime, handing an array to a helper costs no atomic reference-count updates
-#: (about 70 per vehicle step, on counters both threads share, before this was set).
-CORE_OPTIONS = {"cache": True, "fastmath": FASTMATH, "error_model": "numpy", "_nrt": False}
-jit = nb.njit(**CORE_OPTIONS)
-#: the same, with ``prange`` loops run on numba's thread pool
-parallel_jit = nb.njit(parallel=True, **CORE_OPTIONS)
 
 
 @jit
@@ -117,36 +102,9 @@ def gyro_speed(u, p):
 @jit
 def angle_trig(x):
     """(sin, cos) of roll, pitch and yaw of the 12-tuple ``x``: (s_phi, c_phi, s_theta, c_theta, s_psi, c_psi)."""
-    return (math.sin(x[0]), math.cos(x[0]), math.sin(x[2]), math.cos(x[2]), math.sin(x[4]), math.cos(x[4]))
-
-
-#: |d| up to which sincos_add takes sin d and cos d from their Taylor series (truncation error
-#: below 1e-17 there); larger increments call libm.
-SERIES_MAX = 0.25
-
-
-@jit
-def sincos_add(s, c, d):
-    """(sin(a + d), cos(a + d)) from s = sin a, c = cos a, by the angle-addition formulas.
-
-    Between RK4 stages the angles move by small increments, so sin d and cos d come from short
-    polynomials instead of libm: the RK4 step needs three libm sincos calls instead of twelve."""
-    if abs(d) <= SERIES_MAX:
-        d2 = d * d
-        sd = d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0 + d2 * (1.0 / 362880.0 + d2 * (-1.0 / 39916800.0))))))
-        # 1 - cos d, so that cos(a + d) = c - (c (1 - cos d) + s sin d) keeps the digits of c
-        vd = d2 * (0.5 + d2 * (-1.0 / 24.0 + d2 * (1.0 / 720.0 + d2 * (-1.0 / 40320.0 + d2 * (1.0 / 3628800.0 + d2 * (-1.0 / 479001600.0))))))
-        return s - (s * vd - c * sd), c - (c * vd + s * sd)
-    sd, cd = math.sin(d), math.cos(d)
-    return s * cd + c * sd, c * cd - s * sd
-
-
-@jit
-def trig_add(tr, d_phi, d_theta, d_psi):
-    """``angle_trig`` of the angles advanced by the three increments, from ``tr`` of the angles."""
-    s0, c0 = sincos_add(tr[0], tr[1], d_phi)
-    s1, c1 = sincos_add(tr[2], tr[3], d_theta)
-    s2, c2 = sincos_add(tr[4], tr[5], d_psi)
+    s0, c0 = sincos(x[0])
+    s1, c1 = sincos(x[2])
+    s2, c2 = sincos(x[4])
     return (s0, c0, s1, c1, s2, c2)
 
 
@@ -200,32 +158,45 @@ def _lag(target, u0, f):
 
 
 @jit
-def rk4_lag_step(x, tr, u_applied, u_cmd, t, h, p, terms, i):
-    """One RK4 step of Eq. 13 from (x, U_applied) under the held command U_cmd, with vehicle i's
-    disturbance terms; ``tr`` is ``angle_trig(x)``.  Returns ``(x_next, angle_trig(x_next),
-    u_applied_next)``.  With tau = 0 the applied U is k U_cmd at every stage."""
-    k = p[_K]
-    target = (k * u_cmd[0], k * u_cmd[1], k * u_cmd[2], k * u_cmd[3])
+def lag_factors(p, h):
+    """The rotor lag's weights on the applied U over an RK4 step of h: (1, exp(-h / 2 tau),
+    exp(-h / tau)), or zeros for ideal actuators (tau = 0: the applied U is k U_cmd)."""
     tau = p[_TAU]
     if tau > 0.0:
-        u_start = u_applied
-        u_mid = _lag(target, u_applied, math.exp(-0.5 * h / tau))
-        u_end = _lag(target, u_applied, math.exp(-h / tau))
-    else:
-        u_start = target
-        u_mid = target
-        u_end = target
-    d_start = disturbance_at(terms, i, t)
-    d_mid = disturbance_at(terms, i, t + 0.5 * h)
-    d_end = disturbance_at(terms, i, t + h)
+        return 1.0, exp(-0.5 * h / tau), exp(-h / tau)
+    return 0.0, 0.0, 0.0
+
+
+@jit
+def disturbance_stages(terms, i, t, h):
+    """Vehicle i's disturbance at the three RK4 stage times of a step of h from t."""
+    return disturbance_at(terms, i, t), disturbance_at(terms, i, t + 0.5 * h), disturbance_at(terms, i, t + h)
+
+
+@jit
+def rk4_lag_step(x, tr, u_applied, u_cmd, h, p, lag, d):
+    """One RK4 step of Eq. 13 of h from (x, U_applied) under the held command U_cmd; ``tr`` is
+    ``angle_trig(x)``, ``lag`` the ``lag_factors`` of (p, h), ``d`` the disturbances at the
+    stage times (``disturbance_stages``).  Returns ``(x_next, angle_trig(x_next),
+    u_applied_next)``.  A pure function (no arrays, no libm calls, no branches the compiler
+    cannot turn into selects), so that the core's loops over vehicles vectorise."""
+    k = p[_K]
+    target = (k * u_cmd[0], k * u_cmd[1], k * u_cmd[2], k * u_cmd[3])
+    lagged = lag[0] != 0.0  # (selects, not branches: they vectorise)
+    u_start = u_applied if lagged else target
+    u_mid = _lag(target, u_applied, lag[1]) if lagged else target
+    u_end = _lag(target, u_applied, lag[2]) if lagged else target
     w_start = gyro_speed(u_start, p)
     w_mid = gyro_speed(u_mid, p)
     w_end = gyro_speed(u_end, p)
     hh = 0.5 * h
-    k1 = state_derivative(x, tr, u_start, p, d_start, w_start)
-    k2 = state_derivative(_axpy(x, hh, k1), trig_add(tr, hh * k1[0], hh * k1[2], hh * k1[4]), u_mid, p, d_mid, w_mid)
-    k3 = state_derivative(_axpy(x, hh, k2), trig_add(tr, hh * k2[0], hh * k2[2], hh * k2[4]), u_mid, p, d_mid, w_mid)
-    k4 = state_derivative(_axpy(x, h, k3), trig_add(tr, h * k3[0], h * k3[2], h * k3[4]), u_end, p, d_end, w_end)
+    k1 = state_derivative(x, tr, u_start, p, d[0], w_start)
+    x2 = _axpy(x, hh, k1)
+    k2 = state_derivative(x2, angle_trig(x2), u_mid, p, d[1], w_mid)
+    x3 = _axpy(x, hh, k2)
+    k3 = state_derivative(x3, angle_trig(x3), u_mid, p, d[1], w_mid)
+    x4 = _axpy(x, h, k3)
+    k4 = state_derivative(x4, angle_trig(x4), u_end, p, d[2], w_end)
     h6 = h / 6.0
     dx = (
         h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
@@ -241,7 +212,8 @@ def rk4_lag_step(x, tr, u_applied, u_cmd, t, h, p, terms, i):
         h6 * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
         h6 * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]),
     )
-    return _axpy(x, 1.0, dx), trig_add(tr, dx[0], dx[2], dx[4]), u_end
+    xn = _axpy(x, 1.0, dx)
+    return xn, angle_trig(xn), u_end
 
 
 @jit
@@ -274,7 +246,7 @@ def _rk4_one(i, x, u, t, h, p, terms, lag, out):
     else:
         ua = uc
         pi = ideal_actuators(pi)  # ideal actuators: U is applied as given
-    xn, _, un = rk4_lag_step(xs, angle_trig(xs), ua, uc, t[i], h, pi, terms, i)
+    xn, _, un = rk4_lag_step(xs, angle_trig(xs), ua, uc, h, pi, lag_factors(pi, h), disturbance_stages(terms, i, t[i], h))
     for j in range(12):
         out[i, j] = xn[j]
     if lag:

@@ -23,7 +23,7 @@ import numpy as np
 
 from quad_env._validation import check_number
 from quad_env.cascade import MEM_SIZE, CascadeSpec, error_features
-from quad_env.core import default_u_scale, rollout_serial
+from quad_env.core import block_scratch, default_u_scale, rollout_serial
 from quad_env.disturbance import stack_terms
 from quad_env.dynamics import LAG_STATE_SIZE, _rk4_serial
 from quad_env.params import QuadParams, resolve_params
@@ -187,7 +187,7 @@ def simulate(
         div = np.empty(1, dtype=np.int64)
         rollout_serial(x0[None], np.zeros((1, MEM_SIZE)), refs[None], qp.to_array()[None], terms, spec.law, spec.gains[None],
                        spec.constants(dt), dt, n, np.array(DEFAULT_DIVERGENCE_LIMITS), u_hover, u_scale,
-                       states, u_log, ang, div)
+                       states, u_log, ang, div, block_scratch(1))
         states, u_log, ang, div_k = states[0], u_log[0], ang[0], int(div[0])
     else:
         if not callable(getattr(controller, "control", None)):

@@ -56,7 +56,7 @@ def rollout_args(scenario_name: str = SCENARIO, dt: float = DT) -> tuple:
     from baselines.fuzzy import FLCCascade
     from quad_env import QuadParams, get_scenario
     from quad_env.cascade import MEM_SIZE
-    from quad_env.core import default_u_scale
+    from quad_env.core import block_scratch, default_u_scale
     from quad_env.disturbance import stack_terms
     from quad_env.dynamics import LAG_STATE_SIZE
     from quad_env.simulate import DEFAULT_DIVERGENCE_LIMITS
@@ -73,7 +73,8 @@ def rollout_args(scenario_name: str = SCENARIO, dt: float = DT) -> tuple:
     x0[12] = u_hover[0]
     logs = (np.empty((1, n + 1, LAG_STATE_SIZE)), np.empty((1, n, 4)), np.empty((1, n, 2)), np.empty(1, dtype=np.int64))
     return (x0[None], np.zeros((1, MEM_SIZE)), refs[None], qp.to_array()[None], stack_terms([sc.disturbance]), spec.law, spec.gains[None],
-            spec.constants(dt), dt, n, np.array(DEFAULT_DIVERGENCE_LIMITS), u_hover, default_u_scale(), *logs)  # fmt: skip
+            spec.constants(dt), dt, n, np.array(DEFAULT_DIVERGENCE_LIMITS), u_hover, default_u_scale(), *logs,
+            block_scratch(1))  # fmt: skip
 
 
 class EnvBench:

@@ -16,9 +16,11 @@ from quad_env.core import (
     CODE_OK,
     OBS_SIZE,
     env_step_kernel,
+    block_scratch,
     env_step_serial,
     observe,
     reset_vehicle,
+    termination_penalty,
 )
 from quad_env.disturbance import KIND_NONE, TERM_SIZE
 from quad_env.dynamics import LAG_STATE_SIZE, PARALLEL_MIN
@@ -71,6 +73,7 @@ class EnvBatch:
         self.weights = np.array([w.position, w.yaw, w.effort, w.smoothness, w.termination])
         self.reward = np.zeros(n)
         self.reward_terms = np.zeros((n, len(REWARD_TERMS)))
+        self.scratch = block_scratch(n)
 
     # reset -------------------------------------------------------------------------------------
     def reset_env(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
@@ -163,16 +166,16 @@ class EnvBatch:
                         self.terms, self.gains, action, self.prev_action, cfg.mode, self.cc, cfg.dt, cfg.decimation,
                         self.u_hover, cfg.u_scale, cfg.residual_scale, self.log_gain_range, self.limits, self.obs_low,
                         self.obs_high, self.weights, self.obs, self.reward, self.reward_terms, self.codes, self.trunc,
-                        self.acc)
+                        self.acc, self.scratch)
         terminated = self.codes != CODE_OK
         if bad:
             self.x[bad_action], self.mem[bad_action], self.acc[bad_action], self.prev_action[bad_action] = held
-            w = cfg.reward_weights
-            remaining = np.maximum(self.n_steps[bad_action] - self.step_idx[bad_action], 0) * cfg.dt_env
             self.reward_terms[bad_action] = 0.0
-            self.reward_terms[bad_action, 4] = -w.termination * w.position * cfg.max_position_error**2 * remaining
-            self.reward[bad_action] = self.reward_terms[bad_action, 4]
             for i in np.nonzero(bad_action)[0]:
+                # the env does not move: every step from this one on is charged
+                self.reward_terms[i, 4] = termination_penalty(self.n_steps[i] - self.step_idx[i], cfg.dt_env, self.weights,
+                                                              self.limits)
+                self.reward[i] = self.reward_terms[i, 4]
                 observe(self.x, i, self.refs, 0, self.mem, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
             terminated |= bad_action
             self.trunc[bad_action] = False

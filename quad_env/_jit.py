@@ -1,0 +1,32 @@
+"""The numba options of the compiled core, in one place (every core module compiles with them)."""
+
+from __future__ import annotations
+
+import llvmlite.binding as llvm
+import numba as nb
+
+#: LLVM's inline threshold, raised from its default (about 250) so that the whole cascade + RK4
+#: step of a vehicle is inlined into the core's loop over a block of vehicles: a loop with a
+#: call left in it is not vectorised.  This is an LLVM command-line option, so it holds for
+#: everything numba compiles in this process after quad_env is imported (code compiled
+#: earlier, and code loaded from numba's cache, is unaffected); it makes large jitted functions
+#: compile a little slower and larger, never differently.
+INLINE_THRESHOLD = 20000
+llvm.set_option("", f"-inline-threshold={INLINE_THRESHOLD}")
+
+#: fastmath flags that keep IEEE NaN/inf semantics (the divergence checks rely on them): fused
+#: multiply-add, reciprocal, no signed zeros.  Contraction can differ in the last bit between
+#: two call sites of one function (sugeno_pd on a scalar and on an array); the envs and
+#: simulate() run the same compiled kernels, so they agree exactly.
+FASTMATH = {"contract", "nsz"}
+#: Below this many vehicles the serial kernels are used: waking the thread pool costs more than
+#: it saves, and on a busy machine a woken thread can wait a whole scheduler slice.
+PARALLEL_MIN = 256
+#: numba options of every function of the core.  ``_nrt=False`` compiles without numba's
+#: reference-counting runtime: the core never allocates (callers pass every array in), and
+#: without the runtime, handing an array to a helper costs no atomic reference-count updates
+#: (about 70 per vehicle step, on counters both threads share, before this was set).
+CORE_OPTIONS = {"cache": True, "fastmath": FASTMATH, "error_model": "numpy", "_nrt": False}
+jit = nb.njit(**CORE_OPTIONS)
+#: the same, with ``prange`` loops run on numba's thread pool
+parallel_jit = nb.njit(parallel=True, **CORE_OPTIONS)
