@@ -77,8 +77,10 @@ R_D = 93  # 18 rows: the disturbance at the three RK4 stage times
 R_FIRST = 111  # 1 row: 1.0 on the episode's first substep (the desired-angle rates are zero)
 R_SUM = 112  # 8 rows: the sums of substep_lane
 R_UC = 120  # 4 rows: the last commanded U
-ROWS = 124
+R_ACT = 124  # 6 rows: the env's action
+ROWS = 130
 N_SUMS = 8
+_ZEROS18 = (0.0,) * 18
 
 
 #: The lane loops run over a multiple of LANE_PAD lanes (at most BLOCK), so that every vehicle
@@ -214,6 +216,49 @@ def substep_lane(law, s, k, dt, cc, u_hover, u_scale, cap2):
 
 
 @jit
+def prepare_lane(mode, s, k, dt, g0, log_gain_range, residual_scale):
+    """What follows from lane k's loaded rows: the trig of its attitude, its lag factors and, in
+    the env's ``gains`` and ``residual`` modes, the gains and output corrections its action
+    gives (``g0``: the base gains as 18 numbers, see gain_tuple)."""
+    _w6(s, R_TR, k, angle_trig(_r12(s, R_X, k)))
+    lag = lag_factors(_r20(s, R_P, k), dt)
+    s[_at(R_LAG, k)] = lag[0]
+    s[_at(R_LAG + 1, k)] = lag[1]
+    s[_at(R_LAG + 2, k)] = lag[2]
+    if mode == MODE_GAINS:
+        a = _r6(s, R_ACT, k)
+        r = log_gain_range
+        _w6(s, R_G, k, g0[:6])
+        _w6(s, R_G + 6, k, g0[6:12])
+        _w6(s, R_G + 12, k, g0[12:])
+        for row in range(6):
+            s[_at(R_G + 3 * row + 2, k)] = g0[3 * row + 2] * exp(a[row] * r)
+        _w6(s, R_RES, k, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    elif mode == MODE_RESIDUAL:
+        a = _r6(s, R_ACT, k)
+        q = residual_scale
+        _w6(s, R_G, k, g0[:6])
+        _w6(s, R_G + 6, k, g0[6:12])
+        _w6(s, R_G + 12, k, g0[12:])
+        _w6(s, R_RES, k, (a[0] * q * g0[2], a[1] * q * g0[5], a[2] * q * g0[8], a[3] * q * g0[11], a[4] * q * g0[14],
+                          a[5] * q * g0[17]))
+
+
+@jit
+def prepare_block(mode, s, nl, dt, g0, log_gain_range, residual_scale):
+    """prepare_lane on lanes 0..nl-1 (the mode as a constant in each loop)."""
+    if mode == MODE_GAINS:
+        for k in range(nl):
+            prepare_lane(MODE_GAINS, s, k, dt, g0, log_gain_range, residual_scale)
+    elif mode == MODE_RESIDUAL:
+        for k in range(nl):
+            prepare_lane(MODE_RESIDUAL, s, k, dt, g0, log_gain_range, residual_scale)
+    else:
+        for k in range(nl):
+            prepare_lane(MODE_DIRECT, s, k, dt, g0, log_gain_range, residual_scale)
+
+
+@jit
 def substep_block(law, s, nl, dt, cc, u_hover, u_scale, cap2):
     """Lanes 0..nl-1 of a block by one substep (the law as a constant in each loop, so that the
     compiler keeps only that law's code in it)."""
@@ -229,22 +274,16 @@ def substep_block(law, s, nl, dt, cc, u_hover, u_scale, cap2):
 
 
 @jit
-def load_lane(s, k, x, mem, p, i, dt):
-    """Vehicle i's state, memory and parameters into lane k (and the trig and lag factors that
-    follow from them); the sums start at zero (min cos(tilt) at 1)."""
+def load_lane(s, k, x, mem, p, i):
+    """Vehicle i's state, memory and parameters into lane k; the sums start at zero (min
+    cos(tilt) at 1).  ``prepare_block`` then derives the rest."""
     B = BLOCK
     for c in range(16):
         s[(R_X + c) * B + k] = x[i, c]
-    tr = angle_trig(load_state(x, i))
-    for c in range(6):
-        s[(R_TR + c) * B + k] = tr[c]
     for c in range(MEM_SIZE):
         s[(R_MEM + c) * B + k] = mem[i, c]
     for c in range(20):
         s[(R_P + c) * B + k] = p[i, c]
-    lag = lag_factors(p[i], dt)
-    for c in range(3):
-        s[(R_LAG + c) * B + k] = lag[c]
     for c in range(N_SUMS):
         s[(R_SUM + c) * B + k] = 0.0
     s[(R_SUM + 7) * B + k] = 1.0
@@ -350,13 +389,15 @@ def _rollout_block(b, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limit
         diverged_at[i] = -1
         if limit_code(x, i, refs, i, 0, limits) != CODE_OK:
             diverged_at[i] = 0
-        load_lane(s, k, x, mem, p, i, dt)
+        load_lane(s, k, x, mem, p, i)
         set_lane_gains(s, k, law_gains(law, gains, i, _ONES6), _ZEROS6)
+    nlp = padded_lanes(nl)
+    prepare_block(MODE_DIRECT, s, nlp, dt, _ZEROS18, 0.0, 0.0)  # (the attitude trig and lag factors only)
     cap2 = limits[1] * limits[1]
     for step in range(n_steps):
         for k in range(nl):
             set_lane_substep(s, k, refs, lo + k, step, terms, step * dt, dt, step == 0)
-        substep_block(law, s, padded_lanes(nl), dt, cc, u_hover, u_scale, cap2)
+        substep_block(law, s, nlp, dt, cc, u_hover, u_scale, cap2)
         for k in range(nl):
             i = lo + k
             if diverged_at[i] >= 0:  # a diverged vehicle keeps being integrated; its log is NaN
@@ -399,7 +440,7 @@ def rollout_kernel(x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, 
 
 
 @jit
-def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc,
+def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, g0, action, prev_action, mode, cc,
                dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                obs, reward, reward_terms, codes, trunc, acc, scratch):
     s = scratch[b]
@@ -418,17 +459,9 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gai
             for c in range(refs.shape[2]):
                 refs[i, 0, c] = refs[i, n_sub, c]
             sine_sum_row(coefs, i, step[i], 1, n_sub, dt, refs)
-        if mode == MODE_GAINS:
-            r = log_gain_range
-            gu = (exp(action[i, 0] * r), exp(action[i, 1] * r), exp(action[i, 2] * r),
-                  exp(action[i, 3] * r), exp(action[i, 4] * r), exp(action[i, 5] * r))
-            set_lane_gains(s, k, law_gains(law, base_gains, 0, gu), _ZEROS6)
-        elif mode == MODE_RESIDUAL:
-            q = residual_scale
-            res = (action[i, 0] * q * base_gains[0, 0, 2], action[i, 1] * q * base_gains[0, 1, 2],
-                   action[i, 2] * q * base_gains[0, 2, 2], action[i, 3] * q * base_gains[0, 3, 2],
-                   action[i, 4] * q * base_gains[0, 4, 2], action[i, 5] * q * base_gains[0, 5, 2])
-            set_lane_gains(s, k, law_gains(law, base_gains, 0, _ONES6), res)
+        if mode != MODE_DIRECT:  # prepare_block turns the action into gains or corrections
+            for j in range(6):
+                s[(R_ACT + j) * B + k] = action[i, j]
         else:
             ud = (u_hover[0] + action[i, 0] * u_scale[0], u_hover[1] + action[i, 1] * u_scale[1],
                   u_hover[2] + action[i, 2] * u_scale[2], u_hover[3] + action[i, 3] * u_scale[3])
@@ -441,13 +474,15 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gai
                               gain_tuple(base_gains, 0, _ONES6), _ZEROS6, load_integrals(mem, i), cc)
             mem[i, 0] = out[4]
             mem[i, 1] = out[5]
-        load_lane(s, k, x, mem, p, i, dt)
+        load_lane(s, k, x, mem, p, i)
+    nlp = padded_lanes(nl)
+    prepare_block(mode, s, nlp, dt, g0, log_gain_range, residual_scale)
     cap2 = limits[1] * limits[1]
     for j in range(n_sub):
         for k in range(nl):
             i = lo + k
             set_lane_substep(s, k, refs, i, j, terms, (step[i] * n_sub + j) * dt, dt, step[i] == 0 and j == 0)
-        substep_block(law, s, padded_lanes(nl), dt, cc, u_hover, u_scale, cap2)
+        substep_block(law, s, nlp, dt, cc, u_hover, u_scale, cap2)
     lim2 = limits[1] * limits[1]
     for k in range(nl):
         i = lo + k
@@ -521,8 +556,9 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
     c = load_cc(cc)
     uh = (u_hover[0], u_hover[1], u_hover[2], u_hover[3])
     us = (u_scale[0], u_scale[1], u_scale[2], u_scale[3])
+    g0 = gain_tuple(base_gains, 0, _ONES6)
     for b in nb.prange(scratch.shape[0]):
-        _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, c,
+        _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, g0, action, prev_action, mode, c,
                    dt, n_sub, uh, us, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                    obs, reward, reward_terms, codes, trunc, acc, scratch)
 

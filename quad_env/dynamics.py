@@ -79,9 +79,10 @@ def ideal_actuators(p):
 @jit
 def rotor_speeds(u, p):
     """Rotor speeds w1..w4 (rad/s) from U by inverting Eq. 6 (negative w^2 clipped to 0)."""
-    a = u[0] / p[_CP]
-    b = u[1] / p[_CP]
-    c = u[2] / p[_CP]
+    icp = 1.0 / p[_CP]
+    a = u[0] * icp
+    b = u[1] * icp
+    c = u[2] * icp
     d = u[3] / p[_CD]
     s13 = 0.5 * (a + d)
     s24 = 0.5 * (a - d)
@@ -160,11 +161,12 @@ def _lag(target, u0, f):
 @jit
 def lag_factors(p, h):
     """The rotor lag's weights on the applied U over an RK4 step of h: (1, exp(-h / 2 tau),
-    exp(-h / tau)), or zeros for ideal actuators (tau = 0: the applied U is k U_cmd)."""
+    exp(-h / tau)), or zeros for ideal actuators (tau = 0: the applied U is k U_cmd).  Selects,
+    not branches, so that it vectorises."""
     tau = p[_TAU]
-    if tau > 0.0:
-        return 1.0, exp(-0.5 * h / tau), exp(-h / tau)
-    return 0.0, 0.0, 0.0
+    on = tau > 0.0
+    t = max(tau, 1e-300)
+    return (1.0 if on else 0.0, exp(-0.5 * h / t) if on else 0.0, exp(-h / t) if on else 0.0)
 
 
 @jit

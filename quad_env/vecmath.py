@@ -7,9 +7,10 @@ and selects only, so that LLVM turns the core's loop over a block of vehicles in
 scalar remainder of that loop, so an env flown alone and the same env inside a vector env agree
 exactly.
 
-Accuracy (checked in ``tests/test_vecmath.py`` against libm): sin/cos within 2 ulp for
-|x| <= 1e5 (Cody-Waite reduction by pi/2 in three parts); arcsin within 2 ulp on [-1, 1]
-(fdlibm's rational approximation); exp within 2 ulp on [-700, 700].
+Accuracy (checked in ``tests/test_vecmath.py`` against libm): sin/cos within 2.3e-16 absolute
+for |x| <= 1e5, and within 2 ulp where |sin x| or |cos x| > 0.1 (Cody-Waite reduction by pi/2
+in three parts); arcsin within 3 ulp on [-1, 1] (fdlibm's rational approximation); exp within
+2 ulp on [-666, 666].
 """
 
 from __future__ import annotations
