@@ -193,22 +193,48 @@ class RandomGusts(Disturbance):
             raise ValueError(f"RandomGusts t_max must be >= t_min ({self.t_min}), got {self.t_max!r}")
         if len(self.width) != 2 or not (0 < self.width[0] <= self.width[1]):
             raise ValueError(f"RandomGusts width must be (low, high) with 0 < low <= high, got {self.width!r}")
-        mask = _row_vector(self.rows, 1.0, "RandomGusts").tolist()
         rng = np.random.default_rng(int(self.seed))
-        n = int(self.count)
-        u = rng.random((n, 3)).tolist()  # centre, width, magnitude (= rng.uniform(0, 1, (n, 3)))
-        normal = rng.normal(size=(n, 6)).tolist()
-        (w_lo, w_hi), t_min, span = self.width, self.t_min, self.t_max - self.t_min
-        rows = []  # (scalar arithmetic: a handful of gusts, built at every env reset)
-        for (uc, uw, um), g in zip(u, normal):
-            direction = [a * b for a, b in zip(g, mask)]
-            scale = self.amplitude * um / max(math.sqrt(sum(a * a for a in direction)), 1e-12)
-            rows.append([KIND_GAUSSIAN, -math.inf, math.inf, t_min + span * uc, w_lo + (w_hi - w_lo) * uw, *(a * scale for a in direction)])
-        terms = np.array(rows) if rows else np.zeros((0, TERM_SIZE))
+        terms = draw_gust_terms(rng, int(self.count), self.amplitude, self.t_min, self.t_max, self.width, self.rows)
         object.__setattr__(self, "_terms", terms)
 
     def terms(self) -> np.ndarray:
         return self._terms
+
+
+def draw_gust_terms(rng: np.random.Generator, count: int, amplitude: float, t_min: float, t_max: float,
+                    width: tuple[float, float] = (0.3, 1.5), rows: Sequence[str] = ("x", "y", "z")) -> np.ndarray:
+    """The term table of ``count`` random gusts drawn from ``rng`` (see RandomGusts): per gust,
+    three uniform draws (centre, width, magnitude), then six normal draws (the direction, masked
+    to ``rows``).  The compiled task sampler (quad_env.task_kernel) draws the same numbers the
+    same way."""
+    mask = _row_vector(rows, 1.0, "RandomGusts").tolist()
+    u = rng.random((count, 3)).tolist()  # centre, width, magnitude (= rng.uniform(0, 1, (count, 3)))
+    normal = rng.normal(size=(count, 6)).tolist()
+    (w_lo, w_hi), span = width, t_max - t_min
+    out = []  # (scalar arithmetic: a handful of gusts, drawn at every env reset)
+    for (uc, uw, um), g in zip(u, normal):
+        direction = [a * b for a, b in zip(g, mask)]
+        scale = amplitude * um / max(math.sqrt(sum(a * a for a in direction)), 1e-12)
+        out.append([KIND_GAUSSIAN, -math.inf, math.inf, t_min + span * uc, w_lo + (w_hi - w_lo) * uw, *(a * scale for a in direction)])
+    return np.array(out) if out else np.zeros((0, TERM_SIZE))
+
+
+@dataclass(frozen=True)
+class DrawnGusts(Disturbance):
+    """Gusts given by their term table (``draw_gust_terms``): what a TaskDistribution draws from
+    the env's own generator."""
+
+    table: np.ndarray
+
+    def __post_init__(self) -> None:
+        t = np.array(self.table, dtype=np.float64).reshape(-1, TERM_SIZE)
+        if not np.all(t[:, 0] == KIND_GAUSSIAN):
+            raise ValueError("DrawnGusts table must hold Gaussian terms only")
+        t.setflags(write=False)
+        object.__setattr__(self, "table", t)
+
+    def terms(self) -> np.ndarray:
+        return self.table
 
 
 @dataclass(frozen=True)

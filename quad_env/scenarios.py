@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quad_env._validation import check_array, check_number, unknown_name_message
-from quad_env.disturbance import Disturbance, GaussianPulse, NoDisturbance, RandomGusts, resolve_disturbance
+from quad_env.disturbance import Disturbance, DrawnGusts, GaussianPulse, NoDisturbance, draw_gust_terms, resolve_disturbance
 from quad_env.params import QuadParams
 from quad_env.trajectory import Ellipse, Helix, Mixture, Setpoint, SineSum, check_trajectory
 
@@ -102,8 +102,9 @@ class ParamRandomization:
 @dataclass(frozen=True)
 class TaskDistribution:
     """Random tasks: a trajectory from ``trajectories``, an initial state near the reference,
-    and (with probability ``disturbance_probability``) seeded random gusts plus, with probability
-    ``pulse_probability``, a paper-style Gaussian pulse at a random time.
+    and (with probability ``disturbance_probability``) random gusts (drawn from the same
+    generator, see ``draw_gust_terms``) plus, with probability ``pulse_probability``, a
+    paper-style Gaussian pulse at a random time.
 
     The initial position is the reference's start plus a uniform offset of up to
     ``position_offset`` m per axis; the attitude is uniform within ``attitude_offset`` rad.
@@ -150,7 +151,7 @@ class TaskDistribution:
         if d[0] < self.disturbance_probability:
             lo, hi = self.gust_count
             count = lo + min(int(d[2] * (hi - lo + 1)), hi - lo)
-            dist = RandomGusts(seed=int(d[1] * 2**31), count=count, amplitude=self.gust_amplitude, t_min=0.0, t_max=self.duration)
+            dist = DrawnGusts(draw_gust_terms(rng, count, self.gust_amplitude, 0.0, self.duration))
             if d[3] < self.pulse_probability:
                 a_lo, a_hi = self.pulse_amplitude
                 dist = dist + GaussianPulse(a_lo + (a_hi - a_lo) * d[4], (0.2 + 0.6 * d[2]) * self.duration, 1.0)

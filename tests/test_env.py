@@ -148,8 +148,8 @@ def run_episodes(env: QuadFLCEnv, seed: int, action_seed: int, n_steps: int) -> 
 @pytest.mark.parametrize("randomization", [None, ParamRandomization()], ids=["nominal", "randomized"])
 def test_same_seed_gives_bit_identical_episodes(randomization):
     kwargs = dict(control="gains", param_randomization=randomization)
-    a = run_episodes(QuadFLCEnv(**kwargs), seed=7, action_seed=1, n_steps=400)
-    b = run_episodes(QuadFLCEnv(**kwargs), seed=7, action_seed=1, n_steps=400)
+    a = run_episodes(QuadFLCEnv(**kwargs), seed=7, action_seed=1, n_steps=800)
+    b = run_episodes(QuadFLCEnv(**kwargs), seed=7, action_seed=1, n_steps=800)
     assert sum(1 for r in a if r[0] == "reset") >= 3  # several episodes, so the reset stream is covered
     assert a == b  # obs bytes, rewards, flags, every info value and the vehicle, exactly
 

@@ -69,6 +69,15 @@ def test_vector_env_equals_single_envs_in_lockstep():
     assert counts["terminated"] >= 1 and counts["truncated"] >= 4 and counts["autoresets"] >= 8
 
 
+def test_vector_env_with_compiled_resets_equals_single_envs_in_lockstep():
+    # without parameter randomisation the vector env's autoresets draw their tasks in compiled
+    # code (quad_env.task_kernel); the single envs reset in Python
+    kwargs = dict(scenario=SHORT_TASK, control="gains")
+    assert QuadFLCVectorEnv(num_envs=2, **kwargs)._batch.task_code is not None
+    counts = lockstep(4, 300, seed=3, kwargs=kwargs)
+    assert counts["autoresets"] >= 8
+
+
 @pytest.mark.parametrize("control", ["residual", "direct"])
 def test_vector_env_equals_single_envs_in_lockstep_other_modes(control):
     kwargs = dict(scenario=SHORT_TASK, control=control, decimation=2)

@@ -7,6 +7,7 @@ built-in trajectories); per-env Python runs only at reset and for user trajector
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -27,6 +28,7 @@ from quad_env.dynamics import LAG_STATE_SIZE, PARALLEL_MIN
 from quad_env.envs.config import EnvConfig
 from quad_env.params import QuadParams, resolve_params
 from quad_env.scenarios import Scenario, get_scenario
+from quad_env.task_kernel import TaskCode, reset_sampled
 from quad_env.trajectory import AXIS_COEFFS, SineSum, check_trajectory, reference_table
 
 NONFINITE_ACTION_REASON = "non_finite_action"
@@ -74,6 +76,11 @@ class EnvBatch:
         self.reward = np.zeros(n)
         self.reward_terms = np.zeros((n, len(REWARD_TERMS)))
         self.scratch = block_scratch(n)
+        # the compiled sampler of the task distribution (None: resets run the Python path)
+        self.task_code = TaskCode.of(config.task) if config.param_randomization is None else None
+        if self.task_code is not None:
+            self._grow_terms(self.task_code.max_terms)
+        self._sample_scratch = np.zeros(9)
 
     # reset -------------------------------------------------------------------------------------
     def reset_env(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
@@ -117,11 +124,7 @@ class EnvBatch:
             self.is_custom[i] = self.custom[i] is not None
             self._custom_idx = list(np.nonzero(self.is_custom)[0])
         terms = disturbance.terms()
-        if len(terms) > self.terms.shape[1]:
-            grown = np.zeros((self.n, len(terms), TERM_SIZE))
-            grown[:, :, 0] = KIND_NONE
-            grown[:, : self.terms.shape[1]] = self.terms
-            self.terms = grown
+        self._grow_terms(len(terms))
         self.terms[i] = 0.0
         self.terms[i, :, 0] = KIND_NONE
         self.terms[i, : len(terms)] = terms
@@ -137,6 +140,37 @@ class EnvBatch:
             self._custom_refs(i)
         reset_vehicle(i, self.x, self.mem, self.refs, self.coefs, self.is_custom, cfg.decimation, cfg.dt, self.gains,
                       self.cc, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
+
+    def _grow_terms(self, k: int) -> None:
+        if k > self.terms.shape[1]:
+            grown = np.zeros((self.n, k, TERM_SIZE))
+            grown[:, :, 0] = KIND_NONE
+            grown[:, : self.terms.shape[1]] = self.terms
+            self.terms = grown
+
+    def reset_envs(self, idx: np.ndarray, rngs: list[np.random.Generator], generators: Callable[[], object]) -> None:
+        """Reset envs ``idx`` (no options), env i drawing from ``rngs[i]``: in one compiled call for
+        the envs whose task the compiled sampler covers (quad_env.task_kernel; ``generators()``
+        gives the generators as the typed list it reads), one by one in Python for the others.
+        The two paths draw the same tasks."""
+        cfg = self.cfg
+        tc = self.task_code
+        fast = [] if tc is None else [i for i in idx if self.custom[i] is None and self.vehicle[i] is cfg.params]
+        if len(fast) < len(idx):
+            for i in sorted(set(idx.tolist()) - set(fast)):
+                self.reset_env(i, rngs[i])
+        if not fast:
+            return
+        n_steps = max(1, int(round(cfg.task.duration / cfg.dt_env)))
+        if self.max_steps is not None:
+            n_steps = min(n_steps, self.max_steps)
+        for i in fast:
+            self.scenarios[i] = None  # (drawn into the arrays; not built as an object)
+        reset_sampled(np.array(fast, dtype=np.int64), generators(), tc.constants, tc.family_codes, tc.family_ranges,
+                      tc.cumulative_weights, n_steps, self.x, self.u_hover, self.coefs, self.terms, self.step_idx,
+                      self.n_steps, self.prev_action, self.acc, self.codes, self._sample_scratch, self.mem, self.refs,
+                      self.is_custom, cfg.decimation, cfg.dt, self.gains, self.cc, cfg.u_scale, self.obs_low,
+                      self.obs_high, self.obs)
 
     # step --------------------------------------------------------------------------------------
     def _fill_custom_refs(self) -> None:

@@ -78,9 +78,9 @@ class QuadFLCSB3VecEnv(VecEnv):
                 info["episode_metrics"] = {k: float(v[j]) for k, v in metrics.items()}
                 if terminated[i]:
                     info["termination_reason"] = venv._batch.termination_reason(i, bool(bad is not None and bad[i]))
-                venv._reset_one(i)
                 self._ep_return[i] = 0.0
                 self._ep_length[i] = 0
+            venv._reset_many(ended)
         return venv._batch.obs.astype(np.float32), reward.astype(np.float32), dones, infos
 
     def close(self) -> None:

@@ -47,6 +47,7 @@ class QuadFLCVectorEnv(VectorEnv):
             # gym.make_vec passes the registered limit: episodes are truncated there at the latest
             self._batch.max_steps = int(check_number("max_episode_steps", max_episode_steps, low=1, integer=True))
         self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._generator_list = None  # numba's typed list of self._rngs (see _generators)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._has_reset = False
 
@@ -63,6 +64,7 @@ class QuadFLCVectorEnv(VectorEnv):
         for i, s in enumerate(seeds):
             if s is not None or not self._has_reset:
                 self._rngs[i], _ = seeding.np_random(s)
+                self._generator_list = None
             self._batch.reset_env(i, self._rngs[i], options)
         self._autoreset[:] = False
         self._has_reset = True
@@ -84,8 +86,7 @@ class QuadFLCVectorEnv(VectorEnv):
         done = terminated | truncated
         if resetting.any():
             # next-step autoreset: these envs ended last step; restart them instead
-            for i in np.nonzero(resetting)[0]:
-                b.reset_env(i, self._rngs[i])
+            b.reset_envs(np.nonzero(resetting)[0], self._rngs, self._generators)
             reward[resetting] = 0.0
             terminated[resetting] = False
             truncated[resetting] = False
@@ -109,6 +110,14 @@ class QuadFLCVectorEnv(VectorEnv):
         self._autoreset = done
         return b.obs.copy(), reward, terminated, truncated, info
 
+    def _generators(self):
+        """The envs' generators as a numba typed list (for the compiled resets), built once per seeding."""
+        if self._generator_list is None:
+            from numba.typed import List
+
+            self._generator_list = List(self._rngs)
+        return self._generator_list
+
     def _base_info(self, terms: dict | None = None) -> dict[str, Any]:
         info: dict[str, Any] = {"t": self._batch.step_idx * self.config.dt_env}
         info["_t"] = np.ones(self.num_envs, dtype=bool)
@@ -126,8 +135,8 @@ class QuadFLCVectorEnv(VectorEnv):
         reward, terminated, truncated, terms = self._batch.step(a, bad)
         return reward, terminated, truncated, terms, bad
 
-    def _reset_one(self, i: int) -> None:
-        self._batch.reset_env(i, self._rngs[i])
+    def _reset_many(self, idx: np.ndarray) -> None:
+        self._batch.reset_envs(idx, self._rngs, self._generators)
 
     def close_extras(self, **kwargs: Any) -> None:
         self._template.close()
