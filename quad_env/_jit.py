@@ -14,11 +14,12 @@ import numba as nb
 INLINE_THRESHOLD = 20000
 llvm.set_option("", f"-inline-threshold={INLINE_THRESHOLD}")
 
-#: fastmath flags that keep IEEE NaN/inf semantics (the divergence checks rely on them): fused
-#: multiply-add, reciprocal, no signed zeros.  Contraction can differ in the last bit between
-#: two call sites of one function (sugeno_pd on a scalar and on an array); the envs and
-#: simulate() run the same compiled kernels, so they agree exactly.
-FASTMATH = {"contract", "nsz"}
+#: fastmath flags: only "no signed zeros".  No fused multiply-adds ("contract") and no
+#: reciprocals ("arcp"): with them LLVM rounds a function differently depending on where it is
+#: inlined and on whether a vehicle falls in the SIMD body of a loop or in its scalar remainder,
+#: and an env must give the same bits alone, in a vector env and in simulate().  Plain IEEE
+#: arithmetic also keeps NaN/inf semantics (the divergence checks rely on them).
+FASTMATH = {"nsz"}
 #: Below this many vehicles the serial kernels are used: waking the thread pool costs more than
 #: it saves, and on a busy machine a woken thread can wait a whole scheduler slice.
 PARALLEL_MIN = 256

@@ -36,7 +36,7 @@ from quad_env.cascade import (
 )
 from quad_env.dynamics import angle_trig, disturbance_stages, jit, lag_factors, load_state, parallel_jit, rk4_lag_step
 from quad_env.params import QuadParams
-from quad_env.vecmath import exp
+from quad_env.vecmath import exp, sincos
 
 MODE_GAINS = 0
 MODE_RESIDUAL = 1
@@ -83,17 +83,10 @@ N_SUMS = 8
 _ZEROS18 = (0.0,) * 18
 
 
-#: The lane loops run over a multiple of LANE_PAD lanes (at most BLOCK), so that every vehicle
-#: is computed by the SIMD body of the loop and none by its scalar remainder: the two can round
-#: differently (fused multiply-adds), and an env must give the same bits alone and in a vector
-#: env.  Lanes past the last vehicle fly a benign vehicle (see block_scratch) that nobody reads.
-LANE_PAD = 8
-
-
 def block_scratch(n: int) -> np.ndarray:
     """The scratch the kernels need for n vehicles (one row per block of BLOCK lanes).  Every lane
-    starts as the paper's vehicle hovering at the origin under the paper FLC, so that the padding
-    lanes of the last block compute finite numbers."""
+    starts as the paper's vehicle hovering at the origin under the paper FLC (the lanes past the
+    last vehicle are never computed; this keeps any that were finite)."""
     s = np.zeros(((n + BLOCK - 1) // BLOCK, ROWS, BLOCK))
     qp = QuadParams.paper()
     s[:, R_P : R_P + 20] = qp.to_array()[None, :, None]
@@ -101,12 +94,6 @@ def block_scratch(n: int) -> np.ndarray:
     s[:, R_G : R_G + 18] = PAPER_FLC_GAINS.reshape(18)[None, :, None]
     s[:, R_SUM + 7] = 1.0
     return s.reshape(s.shape[0], ROWS * BLOCK)
-
-
-@jit
-def padded_lanes(nl):
-    """The number of lanes a block of nl vehicles computes (see LANE_PAD)."""
-    return min(BLOCK, (nl + LANE_PAD - 1) // LANE_PAD * LANE_PAD)
 
 
 @jit
@@ -391,13 +378,12 @@ def _rollout_block(b, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limit
             diverged_at[i] = 0
         load_lane(s, k, x, mem, p, i)
         set_lane_gains(s, k, law_gains(law, gains, i, _ONES6), _ZEROS6)
-    nlp = padded_lanes(nl)
-    prepare_block(MODE_DIRECT, s, nlp, dt, _ZEROS18, 0.0, 0.0)  # (the attitude trig and lag factors only)
+    prepare_block(MODE_DIRECT, s, nl, dt, _ZEROS18, 0.0, 0.0)  # (the attitude trig and lag factors only)
     cap2 = limits[1] * limits[1]
     for step in range(n_steps):
         for k in range(nl):
             set_lane_substep(s, k, refs, lo + k, step, terms, step * dt, dt, step == 0)
-        substep_block(law, s, nlp, dt, cc, u_hover, u_scale, cap2)
+        substep_block(law, s, nl, dt, cc, u_hover, u_scale, cap2)
         for k in range(nl):
             i = lo + k
             if diverged_at[i] >= 0:  # a diverged vehicle keeps being integrated; its log is NaN
@@ -475,14 +461,13 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gai
             mem[i, 0] = out[4]
             mem[i, 1] = out[5]
         load_lane(s, k, x, mem, p, i)
-    nlp = padded_lanes(nl)
-    prepare_block(mode, s, nlp, dt, g0, log_gain_range, residual_scale)
+    prepare_block(mode, s, nl, dt, g0, log_gain_range, residual_scale)
     cap2 = limits[1] * limits[1]
     for j in range(n_sub):
         for k in range(nl):
             i = lo + k
             set_lane_substep(s, k, refs, i, j, terms, (step[i] * n_sub + j) * dt, dt, step[i] == 0 and j == 0)
-        substep_block(law, s, nlp, dt, cc, u_hover, u_scale, cap2)
+        substep_block(law, s, nl, dt, cc, u_hover, u_scale, cap2)
     lim2 = limits[1] * limits[1]
     for k in range(nl):
         i = lo + k
@@ -591,9 +576,9 @@ def sine_sum_row(coefs, i, step, j0, n_sub, dt, out):
                 amp = coefs[i, a, 2 + 3 * k]
                 if amp != 0.0:
                     w = coefs[i, a, 3 + 3 * k]
-                    ph = w * t + coefs[i, a, 4 + 3 * k]
-                    v += amp * math.sin(ph)
-                    r += amp * w * math.cos(ph)
+                    sin_ph, cos_ph = sincos(w * t + coefs[i, a, 4 + 3 * k])
+                    v += amp * sin_ph
+                    r += amp * w * cos_ph
             out[i, j, a] = v
             out[i, j, 4 + a] = r
 

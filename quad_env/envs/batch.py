@@ -37,6 +37,8 @@ REWARD_TERMS = ("reward_position", "reward_yaw", "reward_effort", "reward_smooth
 EPISODE_METRICS = ("ise_x", "ise_y", "ise_z", "ise_psi", "ise_position", "iae_position", "rmse_position",
                    "effort", "max_tilt_deg", "duration")  # fmt: skip
 RESET_OPTIONS = ("scenario", "initial_state", "params")
+#: reason by termination code (CODE_OK: none)
+_REASONS = np.array([CODE_NAMES.get(c, "") for c in range(max(CODE_NAMES) + 1)], dtype=object)
 
 
 class EnvBatch:
@@ -220,6 +222,13 @@ class EnvBatch:
         if bad_action:
             return NONFINITE_ACTION_REASON
         return CODE_NAMES.get(int(self.codes[i]), "")
+
+    def termination_reasons(self, terminated: np.ndarray, bad_action: np.ndarray | None) -> np.ndarray:
+        """``termination_reason`` of every env as an object array ("" where not terminated)."""
+        reasons = _REASONS[np.where(terminated, self.codes, CODE_OK)]
+        if bad_action is not None:
+            reasons[bad_action & terminated] = NONFINITE_ACTION_REASON
+        return reasons
 
     def episode_metrics(self, idx: np.ndarray) -> dict[str, np.ndarray]:
         a = self.acc[idx]

@@ -96,10 +96,7 @@ class QuadFLCVectorEnv(VectorEnv):
             info["t"][resetting] = 0.0
         ended = np.nonzero(done)[0]
         if len(ended):
-            reasons = np.full(self.num_envs, "", dtype=object)
-            for i in np.nonzero(terminated)[0]:
-                reasons[i] = b.termination_reason(i, bool(bad is not None and bad[i]))
-            info["termination_reason"] = reasons
+            info["termination_reason"] = b.termination_reasons(terminated, bad)
             info["_termination_reason"] = terminated.copy()
             metrics = b.episode_metrics(ended)
             for k, v in metrics.items():
@@ -123,8 +120,9 @@ class QuadFLCVectorEnv(VectorEnv):
         info["_t"] = np.ones(self.num_envs, dtype=bool)
         if terms is not None:
             everywhere = np.ones(self.num_envs, dtype=bool)
+            columns = terms.T.copy()  # (one copy; each term a contiguous row of it)
             for j, k in enumerate(REWARD_TERMS):
-                info[k] = terms[:, j].copy()
+                info[k] = columns[j]
                 info[f"_{k}"] = everywhere
         return info
 
