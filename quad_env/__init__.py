@@ -5,7 +5,7 @@ from quad_env._numba_cache import keyed_cache_dir
 from quad_env.params import PhysicalParams, QuadParams
 
 with keyed_cache_dir():  # the compiled core, cached by a hash of its sources
-    from quad_env import cascade, core, dynamics  # noqa: F401
+    from quad_env import cascade, core, dynamics, task_kernel, vecmath  # noqa: F401
 from quad_env.scenarios import PAPER_SCENARIOS, ParamRandomization, Scenario, TaskDistribution, get_scenario
 from quad_env.simulate import FlightLog, compute_metrics, simulate
 

@@ -1,9 +1,9 @@
 """Where numba caches the compiled core.
 
 numba's on-disk cache (``cache=True``) is invalidated only by changes to the source file of the
-function itself, not to the functions it inlines from other modules; the core spans three
+function itself, not to the functions it inlines from other modules; the core spans several
 modules, so an edit to one of them could leave stale machine code behind.  The compiled core is
-therefore cached in a directory keyed by a hash of all three sources (and the numba version), so
+therefore cached in a directory keyed by a hash of all their sources (and the numba version), so
 any change compiles afresh.  ``NUMBA_CACHE_DIR``, if set, is respected.
 """
 
@@ -14,7 +14,7 @@ import hashlib
 import os
 from pathlib import Path
 
-CORE_MODULES = ("dynamics.py", "cascade.py", "core.py")
+CORE_MODULES = ("_jit.py", "vecmath.py", "dynamics.py", "cascade.py", "core.py", "task_kernel.py", "disturbance.py")
 
 
 def _cache_root() -> Path:
