@@ -36,6 +36,7 @@ from quad_env.cascade import (
 )
 from quad_env.dynamics import angle_trig, disturbance_stages, jit, lag_factors, load_state, parallel_jit, rk4_lag_step
 from quad_env.params import QuadParams
+from quad_env.trajectory import AXIS_COEFFS
 from quad_env.vecmath import exp, sincos
 
 MODE_GAINS = 0
@@ -78,7 +79,10 @@ R_FIRST = 111  # 1 row: 1.0 on the episode's first substep (the desired-angle ra
 R_SUM = 112  # 8 rows: the sums of substep_lane
 R_UC = 120  # 4 rows: the last commanded U
 R_ACT = 124  # 6 rows: the env's action
-ROWS = 130
+R_COEF = 130  # 44 rows: the SineSum coefficients of the vehicle's trajectory (4 axes x 11)
+R_SS = 174  # 8 rows: the trajectory's reference at a substep (values, then rates)
+R_N0 = 182  # 1 row: the index of the env step's first substep
+ROWS = 183
 N_SUMS = 8
 _ZEROS18 = (0.0,) * 18
 
@@ -204,22 +208,23 @@ def substep_lane(law, s, k, dt, cc, u_hover, u_scale, cap2):
 
 @jit
 def prepare_lane(mode, s, k, dt, g0, log_gain_range, residual_scale):
-    """What follows from lane k's loaded rows: the trig of its attitude, its lag factors and, in
-    the env's ``gains`` and ``residual`` modes, the gains and output corrections its action
-    gives (``g0``: the base gains as 18 numbers, see gain_tuple)."""
+    """What follows from lane k's loaded rows: the trig of its attitude and, in the env's
+    ``gains`` and ``residual`` modes, the gains and output corrections its action gives (``g0``:
+    the base gains as 18 numbers, see gain_tuple)."""
     _w6(s, R_TR, k, angle_trig(_r12(s, R_X, k)))
-    lag = lag_factors(_r20(s, R_P, k), dt)
-    s[_at(R_LAG, k)] = lag[0]
-    s[_at(R_LAG + 1, k)] = lag[1]
-    s[_at(R_LAG + 2, k)] = lag[2]
     if mode == MODE_GAINS:
         a = _r6(s, R_ACT, k)
         r = log_gain_range
         _w6(s, R_G, k, g0[:6])
         _w6(s, R_G + 6, k, g0[6:12])
         _w6(s, R_G + 12, k, g0[12:])
-        for row in range(6):
-            s[_at(R_G + 3 * row + 2, k)] = g0[3 * row + 2] * exp(a[row] * r)
+        # (written out: a loop here would not be unrolled before vectorisation)
+        s[_at(R_G + 2, k)] = g0[2] * exp(a[0] * r)
+        s[_at(R_G + 5, k)] = g0[5] * exp(a[1] * r)
+        s[_at(R_G + 8, k)] = g0[8] * exp(a[2] * r)
+        s[_at(R_G + 11, k)] = g0[11] * exp(a[3] * r)
+        s[_at(R_G + 14, k)] = g0[14] * exp(a[4] * r)
+        s[_at(R_G + 17, k)] = g0[17] * exp(a[5] * r)
         _w6(s, R_RES, k, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     elif mode == MODE_RESIDUAL:
         a = _r6(s, R_ACT, k)
@@ -261,54 +266,59 @@ def substep_block(law, s, nl, dt, cc, u_hover, u_scale, cap2):
 
 
 @jit
-def load_lane(s, k, x, mem, p, i):
-    """Vehicle i's state, memory and parameters into lane k; the sums start at zero (min
-    cos(tilt) at 1).  ``prepare_block`` then derives the rest."""
-    B = BLOCK
+def load_lane(s, k, x, mem, i):
+    """Vehicle i's state and memory into lane k; the sums start at zero (min cos(tilt) at 1).
+    ``prepare_block`` then derives the rest."""
     for c in range(16):
-        s[(R_X + c) * B + k] = x[i, c]
+        s[_at(R_X + c, k)] = x[i, c]
     for c in range(MEM_SIZE):
-        s[(R_MEM + c) * B + k] = mem[i, c]
-    for c in range(20):
-        s[(R_P + c) * B + k] = p[i, c]
+        s[_at(R_MEM + c, k)] = mem[i, c]
     for c in range(N_SUMS):
-        s[(R_SUM + c) * B + k] = 0.0
-    s[(R_SUM + 7) * B + k] = 1.0
+        s[_at(R_SUM + c, k)] = 0.0
+    s[_at(R_SUM + 7, k)] = 1.0
+
+
+@jit
+def load_lane_params(s, k, p, i, dt):
+    """Vehicle i's parameters and the lag factors they give for substeps of dt into lane k.
+    They stay there across env steps: the env reloads them only when they change."""
+    for c in range(20):
+        s[_at(R_P + c, k)] = p[i, c]
+    lag = lag_factors(p[i], dt)
+    for c in range(3):
+        s[_at(R_LAG + c, k)] = lag[c]
 
 
 @jit
 def set_lane_gains(s, k, g, res):
-    B = BLOCK
     for c in range(18):
-        s[(R_G + c) * B + k] = g[c]
+        s[_at(R_G + c, k)] = g[c]
     for c in range(6):
-        s[(R_RES + c) * B + k] = res[c]
+        s[_at(R_RES + c, k)] = res[c]
 
 
 @jit
 def set_lane_substep(s, k, refs, i, j, terms, t, dt, first):
     """Lane k's inputs of one substep: vehicle i's references ``refs[i, j]`` and
     ``refs[i, j + 1]``, its disturbance at the stage times from t, the first-substep flag."""
-    B = BLOCK
     for c in range(8):
-        s[(R_REF + c) * B + k] = refs[i, j, c]
+        s[_at(R_REF + c, k)] = refs[i, j, c]
     for c in range(4):
-        s[(R_REF1 + c) * B + k] = refs[i, j + 1, c]
+        s[_at(R_REF1 + c, k)] = refs[i, j + 1, c]
     d = disturbance_stages(terms, i, t, dt)
     for a in range(3):
         for c in range(6):
-            s[(R_D + 6 * a + c) * B + k] = d[a][c]
-    s[R_FIRST * B + k] = 1.0 if first else 0.0
+            s[_at(R_D + 6 * a + c, k)] = d[a][c]
+    s[_at(R_FIRST, k)] = 1.0 if first else 0.0
 
 
 @jit
 def store_lane(s, k, x, mem, i):
     """Lane k's state and memory back to vehicle i's rows."""
-    B = BLOCK
     for c in range(16):
-        x[i, c] = s[(R_X + c) * B + k]
+        x[i, c] = s[_at(R_X + c, k)]
     for c in range(MEM_SIZE):
-        mem[i, c] = s[(R_MEM + c) * B + k]
+        mem[i, c] = s[_at(R_MEM + c, k)]
 
 
 @jit
@@ -368,7 +378,6 @@ def _rollout_block(b, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limit
     s = scratch[b]
     lo = b * BLOCK
     nl = min(BLOCK, x.shape[0] - lo)
-    B = BLOCK
     for k in range(nl):
         i = lo + k
         for c in range(16):
@@ -376,9 +385,10 @@ def _rollout_block(b, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limit
         diverged_at[i] = -1
         if limit_code(x, i, refs, i, 0, limits) != CODE_OK:
             diverged_at[i] = 0
-        load_lane(s, k, x, mem, p, i)
+        load_lane(s, k, x, mem, i)
+        load_lane_params(s, k, p, i, dt)
         set_lane_gains(s, k, law_gains(law, gains, i, _ONES6), _ZEROS6)
-    prepare_block(MODE_DIRECT, s, nl, dt, _ZEROS18, 0.0, 0.0)  # (the attitude trig and lag factors only)
+    prepare_block(MODE_DIRECT, s, nl, dt, _ZEROS18, 0.0, 0.0)  # (the attitude trig only)
     cap2 = limits[1] * limits[1]
     for step in range(n_steps):
         for k in range(nl):
@@ -395,9 +405,9 @@ def _rollout_block(b, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limit
                 angle_log[i, step, 1] = np.nan
                 continue
             for c in range(4):
-                u_log[i, step, c] = s[(R_UC + c) * B + k]
-            angle_log[i, step, 0] = s[R_MEM * B + k]
-            angle_log[i, step, 1] = s[(R_MEM + 1) * B + k]
+                u_log[i, step, c] = s[_at(R_UC + c, k)]
+            angle_log[i, step, 0] = s[_at(R_MEM, k)]
+            angle_log[i, step, 1] = s[_at(R_MEM + 1, k)]
             store_lane(s, k, x, mem, i)
             for c in range(16):
                 states[i, step + 1, c] = x[i, c]
@@ -426,13 +436,12 @@ def rollout_kernel(x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, 
 
 
 @jit
-def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, g0, action, prev_action, mode, cc,
+def _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, g0, action, prev_action, mode, cc,
                dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                obs, reward, reward_terms, codes, trunc, acc, scratch):
     s = scratch[b]
     lo = b * BLOCK
     nl = min(BLOCK, x.shape[0] - lo)
-    B = BLOCK
     n_act = action.shape[1]
     dte = dt * n_sub
     law = LAW_NONE if mode == MODE_DIRECT else LAW_FLC  # the env's cascade is the FLC
@@ -444,15 +453,20 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gai
             # this step starts where the last one ended: only the new substeps are evaluated
             for c in range(refs.shape[2]):
                 refs[i, 0, c] = refs[i, n_sub, c]
-            sine_sum_row(coefs, i, step[i], 1, n_sub, dt, refs)
+        if coefs_changed[i]:
+            for a in range(4):
+                for c in range(AXIS_COEFFS):
+                    s[_at(R_COEF + AXIS_COEFFS * a + c, k)] = coefs[i, a, c]
+            coefs_changed[i] = False
+        s[_at(R_N0, k)] = step[i] * n_sub
         if mode != MODE_DIRECT:  # prepare_block turns the action into gains or corrections
             for j in range(6):
-                s[(R_ACT + j) * B + k] = action[i, j]
+                s[_at(R_ACT + j, k)] = action[i, j]
         else:
             ud = (u_hover[0] + action[i, 0] * u_scale[0], u_hover[1] + action[i, 1] * u_scale[1],
                   u_hover[2] + action[i, 2] * u_scale[2], u_hover[3] + action[i, 3] * u_scale[3])
             for c in range(4):
-                s[(R_UD + c) * B + k] = ud[c]
+                s[_at(R_UD + c, k)] = ud[c]
             # the base cascade's desired angles, kept for the observation (its memory)
             xs = load_state(x, i)
             tr = angle_trig(xs)
@@ -460,10 +474,19 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gai
                               gain_tuple(base_gains, 0, _ONES6), _ZEROS6, load_integrals(mem, i), cc)
             mem[i, 0] = out[4]
             mem[i, 1] = out[5]
-        load_lane(s, k, x, mem, p, i)
+        load_lane(s, k, x, mem, i)
+        if p_changed[i]:
+            load_lane_params(s, k, p, i, dt)
+            p_changed[i] = False
     prepare_block(mode, s, nl, dt, g0, log_gain_range, residual_scale)
     cap2 = limits[1] * limits[1]
     for j in range(n_sub):
+        sine_sum_block(s, nl, j + 1, dt)
+        for k in range(nl):
+            i = lo + k
+            if not custom[i] and step[i] > 0:
+                for c in range(8):
+                    refs[i, j + 1, c] = s[_at(R_SS + c, k)]
         for k in range(nl):
             i = lo + k
             set_lane_substep(s, k, refs, i, j, terms, (step[i] * n_sub + j) * dt, dt, step[i] == 0 and j == 0)
@@ -477,7 +500,7 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gai
         codes[i] = code
         observe(x, i, refs, n_sub, mem, u_hover, u_scale, obs_low, obs_high, obs)
         # reward terms (see RewardWeights): integrals over the env step at the dt resolution
-        effort, sx, sy, sz, spsi, scap, sabs, min_cos = _r6(s, R_SUM, k) + (s[(R_SUM + 6) * B + k], s[(R_SUM + 7) * B + k])
+        effort, sx, sy, sz, spsi, scap, sabs, min_cos = _r6(s, R_SUM, k) + (s[_at(R_SUM + 6, k)], s[_at(R_SUM + 7, k)])
         if code == CODE_NONFINITE:  # the error sums are not finite: charge the limits
             sx, sy, sz, spsi, sabs, min_cos = lim2 * n_sub, lim2 * n_sub, lim2 * n_sub, 0.0, limits[1] * n_sub, -1.0
             scap = lim2 * n_sub
@@ -523,7 +546,7 @@ def termination_penalty(remaining_steps, dte, weights, limits):
 
 
 @parallel_jit
-def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, action, prev_action, mode, cc, dt,
+def env_step_kernel(x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, action, prev_action, mode, cc, dt,
                     n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                     obs, reward, reward_terms, codes, trunc, acc, scratch):
     """One env step of N envs (the vector env and the single env, N = 1).
@@ -531,7 +554,9 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
     ``step`` (N,) is each env's env-step index and ``n_steps`` its episode length; ``refs``
     (N, n_sub + 1, 8) the references at the substeps and at the end of the step, filled here from
     ``coefs`` unless ``custom[i]`` (then the caller filled them; for step 0, ``reset_vehicle``
-    did); ``base_gains`` (1, 6, 3); ``scratch`` is ``block_scratch(N)``;
+    did), read into the scratch where ``coefs_changed[i]`` (then cleared); ``p`` (N, 20) the vehicles' parameters, read into the scratch where ``p_changed[i]``
+    (which is then cleared: set it whenever row i of ``p`` changes); ``base_gains`` (1, 6, 3);
+    ``scratch`` is ``block_scratch(N)``;
     ``weights`` = (position, yaw, effort, smoothness, termination).  Writes observations
     (N, OBS_SIZE), rewards (N,) and their five terms (N, 5), termination codes (N,), the
     time-limit flags (N,) (``step`` is advanced here), and
@@ -543,7 +568,7 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, terms, base_g
     us = (u_scale[0], u_scale[1], u_scale[2], u_scale[3])
     g0 = gain_tuple(base_gains, 0, _ONES6)
     for b in nb.prange(scratch.shape[0]):
-        _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, terms, base_gains, g0, action, prev_action, mode, c,
+        _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, g0, action, prev_action, mode, c,
                    dt, n_sub, uh, us, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                    obs, reward, reward_terms, codes, trunc, acc, scratch)
 
@@ -563,24 +588,55 @@ rollout_serial = _serial_twin(rollout_kernel, "rollout_serial")
 
 
 @jit
+def _axis(c0, c1, a0, w0, p0, a1, w1, p1, a2, w2, p2, t):
+    s0, k0 = sincos(w0 * t + p0)
+    s1, k1 = sincos(w1 * t + p1)
+    s2, k2 = sincos(w2 * t + p2)
+    v = c0 + c1 * t + a0 * s0 + a1 * s1 + a2 * s2
+    r = c1 + a0 * w0 * k0 + a1 * w1 * k1 + a2 * w2 * k2
+    return v, r
+
+
+@jit
 def sine_sum_row(coefs, i, step, j0, n_sub, dt, out):
     """References of vehicle i's SineSum trajectory (coefficients (N, 4, 11)) at substeps
     ``j0 .. n_sub`` of env step ``step`` (substep n_sub is the step's end): out[i, j] = values
-    then rates, at time (step n_sub + j) dt."""
+    then rates, at time (step n_sub + j) dt (the arithmetic of sine_sum_lane)."""
     for j in range(j0, n_sub + 1):
         t = (step * n_sub + j) * dt
         for a in range(4):
-            v = coefs[i, a, 0] + coefs[i, a, 1] * t
-            r = coefs[i, a, 1]
-            for k in range(3):
-                amp = coefs[i, a, 2 + 3 * k]
-                if amp != 0.0:
-                    w = coefs[i, a, 3 + 3 * k]
-                    sin_ph, cos_ph = sincos(w * t + coefs[i, a, 4 + 3 * k])
-                    v += amp * sin_ph
-                    r += amp * w * cos_ph
+            v, r = _axis(coefs[i, a, 0], coefs[i, a, 1], coefs[i, a, 2], coefs[i, a, 3], coefs[i, a, 4], coefs[i, a, 5],
+                         coefs[i, a, 6], coefs[i, a, 7], coefs[i, a, 8], coefs[i, a, 9], coefs[i, a, 10], t)
             out[i, j, a] = v
             out[i, j, 4 + a] = r
+
+
+@jit
+def _lane_axis(s, k, a, t):
+    """Axis a of lane k's SineSum at time t into its R_SS rows (value, rate)."""
+    r0 = R_COEF + AXIS_COEFFS * a
+    c = _r6(s, r0, k)
+    d = _r4(s, r0 + 6, k)
+    v, r = _axis(c[0], c[1], c[2], c[3], c[4], c[5], d[0], d[1], d[2], d[3], s[_at(r0 + 10, k)], t)
+    s[_at(R_SS + a, k)] = v
+    s[_at(R_SS + 4 + a, k)] = r
+
+
+@jit
+def sine_sum_lane(s, k, j, dt):
+    """Lane k's reference at substep j of the env step (its SineSum coefficients in the scratch)
+    into the R_SS rows (the axes written out: a loop would not be unrolled before vectorisation)."""
+    t = (s[_at(R_N0, k)] + j) * dt
+    _lane_axis(s, k, 0, t)
+    _lane_axis(s, k, 1, t)
+    _lane_axis(s, k, 2, t)
+    _lane_axis(s, k, 3, t)
+
+
+@jit
+def sine_sum_block(s, nl, j, dt):
+    for k in range(nl):
+        sine_sum_lane(s, k, j, dt)
 
 
 @jit

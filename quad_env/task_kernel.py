@@ -221,12 +221,13 @@ def sample_task(g, tc, code, ranges, cum, i, x0, coefs, terms, scratch):
 
 
 @exact_jit
-def reset_sampled(idx, gens, tc, code, ranges, cum, n_steps_task, x, u_hover, coefs, terms, step, n_steps, prev_action, acc,
+def reset_sampled(idx, gens, tc, code, ranges, cum, n_steps_task, x, u_hover, coefs, coefs_changed, terms, step, n_steps, prev_action, acc,
                   codes, scratch, mem, refs, custom, n_sub, dt, gains, cc, u_scale, obs_low, obs_high, obs):
     """Reset envs ``idx``, each with a task drawn from its generator ``gens[i]``: what
     ``EnvBatch.reset_env`` does for a TaskDistribution (see there), compiled."""
     for i in idx:
         sample_task(gens[i], tc, code, ranges, cum, i, x, coefs, terms, scratch)
+        coefs_changed[i] = True
         for k in range(4):
             x[i, 12 + k] = u_hover[k]  # rotors start at the controller's hover thrust
         step[i] = 0
