@@ -1,7 +1,8 @@
 """Batched closed-loop kernels: the one compiled core behind simulate(), the env and the vector env.
 
-Both kernels below advance vehicles with the same :func:`advance`, which runs the cascade
-(:mod:`quad_env.cascade`) and the RK4 step with rotor lag (:mod:`quad_env.dynamics`).
+Both kernels below advance vehicles in blocks of BLOCK with the same :func:`substep_block`,
+which runs the cascade (:mod:`quad_env.cascade`) and the RK4 step with rotor lag
+(:mod:`quad_env.dynamics`) on every lane of a block, as SIMD code (see "the block of vehicles").
 
 State rows have 16 columns: the 12 states of Eq. 10 followed by the applied U1..U4 (the
 rotor-lag states).  Memory rows (``MEM_SIZE``) hold the cascade's previous desired roll and pitch
@@ -59,10 +60,11 @@ def default_u_scale() -> np.ndarray:
 # --- the block of vehicles ------------------------------------------------------------------
 #: Vehicles are stepped in blocks of BLOCK.  A block's working state lives in one scratch row of
 #: ``ROWS * BLOCK`` numbers, structure of arrays: quantity r of lane k at ``r * BLOCK + k``.
-#: The loop over a block's lanes (:func:`substep_block`) has no calls left after inlining, no
-#: array views and only unit-stride, constant-offset memory accesses, so LLVM turns it into SIMD
-#: code (several vehicles per instruction); the loops that gather a block's inputs and scatter
-#: its results are plain scalar code.
+#: The loops over a block's lanes (:func:`prepare_block`, :func:`sine_sum_block`,
+#: :func:`substep_block`) have no calls left after inlining, no array views and only
+#: unit-stride, constant-offset memory accesses, so LLVM turns them into SIMD code (several
+#: vehicles per instruction); the loops that gather a block's inputs from the envs' arrays and
+#: scatter its results back are plain scalar code.
 BLOCK = 32
 R_X = 0  # 16 rows: the 12 states, the applied U1..U4
 R_TR = 16  # 6 rows: angle_trig of the state
@@ -88,16 +90,10 @@ _ZEROS18 = (0.0,) * 18
 
 
 def block_scratch(n: int) -> np.ndarray:
-    """The scratch the kernels need for n vehicles (one row per block of BLOCK lanes).  Every lane
-    starts as the paper's vehicle hovering at the origin under the paper FLC (the lanes past the
-    last vehicle are never computed; this keeps any that were finite)."""
-    s = np.zeros(((n + BLOCK - 1) // BLOCK, ROWS, BLOCK))
-    qp = QuadParams.paper()
-    s[:, R_P : R_P + 20] = qp.to_array()[None, :, None]
-    s[:, R_X + 12] = qp.hover_thrust
-    s[:, R_G : R_G + 18] = PAPER_FLC_GAINS.reshape(18)[None, :, None]
-    s[:, R_SUM + 7] = 1.0
-    return s.reshape(s.shape[0], ROWS * BLOCK)
+    """The scratch the kernels need for n vehicles (one row per block of BLOCK lanes).  The env
+    kernel keeps each vehicle's parameters and trajectory coefficients in it between calls, so an
+    env batch keeps its scratch for its lifetime."""
+    return np.zeros(((n + BLOCK - 1) // BLOCK, ROWS * BLOCK))
 
 
 @jit
@@ -207,7 +203,7 @@ def substep_lane(law, s, k, dt, cc, u_hover, u_scale, cap2):
 
 
 @jit
-def prepare_lane(mode, s, k, dt, g0, log_gain_range, residual_scale):
+def prepare_lane(mode, s, k, g0, log_gain_range, residual_scale):
     """What follows from lane k's loaded rows: the trig of its attitude and, in the env's
     ``gains`` and ``residual`` modes, the gains and output corrections its action gives (``g0``:
     the base gains as 18 numbers, see gain_tuple)."""
@@ -237,17 +233,17 @@ def prepare_lane(mode, s, k, dt, g0, log_gain_range, residual_scale):
 
 
 @jit
-def prepare_block(mode, s, nl, dt, g0, log_gain_range, residual_scale):
+def prepare_block(mode, s, nl, g0, log_gain_range, residual_scale):
     """prepare_lane on lanes 0..nl-1 (the mode as a constant in each loop)."""
     if mode == MODE_GAINS:
         for k in range(nl):
-            prepare_lane(MODE_GAINS, s, k, dt, g0, log_gain_range, residual_scale)
+            prepare_lane(MODE_GAINS, s, k, g0, log_gain_range, residual_scale)
     elif mode == MODE_RESIDUAL:
         for k in range(nl):
-            prepare_lane(MODE_RESIDUAL, s, k, dt, g0, log_gain_range, residual_scale)
+            prepare_lane(MODE_RESIDUAL, s, k, g0, log_gain_range, residual_scale)
     else:
         for k in range(nl):
-            prepare_lane(MODE_DIRECT, s, k, dt, g0, log_gain_range, residual_scale)
+            prepare_lane(MODE_DIRECT, s, k, g0, log_gain_range, residual_scale)
 
 
 @jit
@@ -291,6 +287,7 @@ def load_lane_params(s, k, p, i, dt):
 
 @jit
 def set_lane_gains(s, k, g, res):
+    """Lane k's 18 gains (law_gains) and six output corrections."""
     for c in range(18):
         s[_at(R_G + c, k)] = g[c]
     for c in range(6):
@@ -388,7 +385,7 @@ def _rollout_block(b, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limit
         load_lane(s, k, x, mem, i)
         load_lane_params(s, k, p, i, dt)
         set_lane_gains(s, k, law_gains(law, gains, i, _ONES6), _ZEROS6)
-    prepare_block(MODE_DIRECT, s, nl, dt, _ZEROS18, 0.0, 0.0)  # (the attitude trig only)
+    prepare_block(MODE_DIRECT, s, nl, _ZEROS18, 0.0, 0.0)  # (the attitude trig only)
     cap2 = limits[1] * limits[1]
     for step in range(n_steps):
         for k in range(nl):
@@ -436,8 +433,8 @@ def rollout_kernel(x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, 
 
 
 @jit
-def _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, g0, action, prev_action, mode, cc,
-               dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+def _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, g0,
+               action, prev_action, mode, cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                obs, reward, reward_terms, codes, trunc, acc, scratch):
     s = scratch[b]
     lo = b * BLOCK
@@ -478,7 +475,7 @@ def _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, 
         if p_changed[i]:
             load_lane_params(s, k, p, i, dt)
             p_changed[i] = False
-    prepare_block(mode, s, nl, dt, g0, log_gain_range, residual_scale)
+    prepare_block(mode, s, nl, g0, log_gain_range, residual_scale)
     cap2 = limits[1] * limits[1]
     for j in range(n_sub):
         sine_sum_block(s, nl, j + 1, dt)
@@ -546,8 +543,8 @@ def termination_penalty(remaining_steps, dte, weights, limits):
 
 
 @parallel_jit
-def env_step_kernel(x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, action, prev_action, mode, cc, dt,
-                    n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+def env_step_kernel(x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, action,
+                    prev_action, mode, cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                     obs, reward, reward_terms, codes, trunc, acc, scratch):
     """One env step of N envs (the vector env and the single env, N = 1).
 

@@ -1,7 +1,9 @@
 """The state of N envs and their step, shared by QuadFLCEnv (N = 1) and QuadFLCVectorEnv.
 
 One ``EnvBatch.step`` is one call of the compiled core for all N envs (which also evaluates the
-built-in trajectories); per-env Python runs only at reset and for user trajectories.
+built-in trajectories); ``EnvBatch.reset_envs`` resets many envs in one compiled call when their
+task is a TaskDistribution the compiled sampler covers.  Per-env Python runs only for the other
+resets (and reset options) and for user trajectories.
 """
 
 from __future__ import annotations
@@ -173,9 +175,9 @@ class EnvBatch:
         for i in fast:
             self.scenarios[i] = None  # (drawn into the arrays; not built as an object)
         reset_sampled(np.array(fast, dtype=np.int64), generators(), tc.constants, tc.family_codes, tc.family_ranges,
-                      tc.cumulative_weights, n_steps, self.x, self.u_hover, self.coefs, self.coefs_changed, self.terms, self.step_idx,
-                      self.n_steps, self.prev_action, self.acc, self.codes, self._sample_scratch, self.mem, self.refs,
-                      self.is_custom, cfg.decimation, cfg.dt, self.gains, self.cc, cfg.u_scale, self.obs_low,
+                      tc.cumulative_weights, n_steps, self.x, self.u_hover, self.coefs, self.coefs_changed, self.terms,
+                      self.step_idx, self.n_steps, self.prev_action, self.acc, self.codes, self._sample_scratch, self.mem,
+                      self.refs, self.is_custom, cfg.decimation, cfg.dt, self.gains, self.cc, cfg.u_scale, self.obs_low,
                       self.obs_high, self.obs)
 
     # step --------------------------------------------------------------------------------------
@@ -202,9 +204,9 @@ class EnvBatch:
         if bad:
             held = (self.x[bad_action].copy(), self.mem[bad_action].copy(), self.acc[bad_action].copy(),
                     self.prev_action[bad_action].copy())
-        self._kernel(self.x, self.mem, self.step_idx, self.n_steps, self.coefs, self.coefs_changed, self.is_custom, self.refs, self.p, self.p_changed,
-                        self.terms, self.gains, action, self.prev_action, cfg.mode, self.cc, cfg.dt, cfg.decimation,
-                        self.u_hover, cfg.u_scale, cfg.residual_scale, self.log_gain_range, self.limits, self.obs_low,
+        self._kernel(self.x, self.mem, self.step_idx, self.n_steps, self.coefs, self.coefs_changed, self.is_custom,
+                        self.refs, self.p, self.p_changed, self.terms, self.gains, action, self.prev_action, cfg.mode,
+                        self.cc, cfg.dt, cfg.decimation, self.u_hover, cfg.u_scale, cfg.residual_scale, self.log_gain_range, self.limits, self.obs_low,
                         self.obs_high, self.weights, self.obs, self.reward, self.reward_terms, self.codes, self.trunc,
                         self.acc, self.scratch)
         terminated = self.codes != CODE_OK
