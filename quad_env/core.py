@@ -75,16 +75,19 @@ R_G = 53  # 18 rows: the cascade's gains (law_gains)
 R_RES = 71  # 6 rows: the correction added to each loop's output
 R_UD = 77  # 4 rows: the held command (direct mode)
 R_REF = 81  # 8 rows: the reference at the substep's start
-R_REF1 = 89  # 4 rows: x_d, y_d, z_d, psi_d at its end
-R_D = 93  # 18 rows: the disturbance at the three RK4 stage times
-R_FIRST = 111  # 1 row: 1.0 on the episode's first substep (the desired-angle rates are zero)
-R_SUM = 112  # 8 rows: the sums of substep_lane
-R_UC = 120  # 4 rows: the last commanded U
-R_ACT = 124  # 6 rows: the env's action
-R_COEF = 130  # 44 rows: the SineSum coefficients of the vehicle's trajectory (4 axes x 11)
-R_SS = 174  # 8 rows: the trajectory's reference at a substep (values, then rates)
-R_N0 = 182  # 1 row: the index of the env step's first substep
-ROWS = 183
+R_REF1 = 89  # 8 rows: the reference at its end
+R_D = 97  # 18 rows: the disturbance at the three RK4 stage times
+R_FIRST = 115  # 1 row: 1.0 on the episode's first substep (the desired-angle rates are zero)
+R_SUM = 116  # 8 rows: the sums of substep_lane
+R_UC = 124  # 4 rows: the last commanded U
+R_ACT = 128  # 6 rows: the env's action
+R_COEF = 134  # 44 rows: the SineSum coefficients of the vehicle's trajectory (4 axes x 11)
+R_SS = 178  # 8 rows: the trajectory's reference at a substep (values, then rates)
+R_N0 = 186  # 1 row: the index of the env step's first substep
+ROWS = 187
+#: 23 rows: the observation, written after the env step's last substep over the rows of the
+#: gains and corrections (R_G, R_RES), which prepare_block rewrites at the next step
+R_OBS = R_G
 N_SUMS = 8
 _ZEROS18 = (0.0,) * 18
 
@@ -300,7 +303,7 @@ def set_lane_substep(s, k, refs, i, j, terms, t, dt, first):
     ``refs[i, j + 1]``, its disturbance at the stage times from t, the first-substep flag."""
     for c in range(8):
         s[_at(R_REF + c, k)] = refs[i, j, c]
-    for c in range(4):
+    for c in range(8):
         s[_at(R_REF1 + c, k)] = refs[i, j + 1, c]
     d = disturbance_stages(terms, i, t, dt)
     for a in range(3):
@@ -351,22 +354,64 @@ def limit_code(x, i, refs, r, j, limits):
 
 
 @jit
+def observation(xs, r, m0, m1, u_hover, u_scale):
+    """The observation (see QuadFLCEnv's table) of a 16-tuple state against the 8-tuple reference
+    ``r``, with the cascade's previous desired roll and pitch (m0, m1): the cascade's 14 error
+    features, m0 and m1, the applied U normalised about hover, the reference velocity."""
+    f = features_from_ref(xs, r)
+    return (f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], f[9], f[10], f[11], f[12], f[13], m0, m1,
+            (xs[12] - u_hover[0]) / u_scale[0], (xs[13] - u_hover[1]) / u_scale[1],
+            (xs[14] - u_hover[2]) / u_scale[2], (xs[15] - u_hover[3]) / u_scale[3], r[4], r[5], r[6])  # fmt: skip
+
+
+@jit
 def observe(x, i, refs, j, mem, u_hover, u_scale, low, high, out):
-    """Observation row i (see QuadFLCEnv's table), clipped to [low, high]: the cascade's 14 error
-    features, the previous desired roll and pitch, the applied U normalised about hover, the
-    reference velocity."""
-    f = error_features(load_state(x, i), refs, i, j)
-    for k in range(14):
-        out[i, k] = f[k]
-    out[i, 14] = mem[i, 0]
-    out[i, 15] = mem[i, 1]
-    for k in range(4):
-        out[i, 16 + k] = (x[i, 12 + k] - u_hover[k]) / u_scale[k]
-    out[i, 20] = refs[i, j, 4]
-    out[i, 21] = refs[i, j, 5]
-    out[i, 22] = refs[i, j, 6]
+    """Observation row i against ``refs[i, j]``, clipped to [low, high] (see observation)."""
+    xs = (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7], x[i, 8], x[i, 9], x[i, 10],
+          x[i, 11], x[i, 12], x[i, 13], x[i, 14], x[i, 15])  # fmt: skip
+    r = (refs[i, j, 0], refs[i, j, 1], refs[i, j, 2], refs[i, j, 3], refs[i, j, 4], refs[i, j, 5], refs[i, j, 6],
+         refs[i, j, 7])  # fmt: skip
+    o = observation(xs, r, mem[i, 0], mem[i, 1], u_hover, u_scale)
     for k in range(OBS_SIZE):
-        out[i, k] = min(max(out[i, k], low[k]), high[k])
+        out[i, k] = min(max(o[k], low[k]), high[k])
+
+
+@jit
+def observe_lane(s, k, u_hover, u_scale, lo, hi):
+    """``observe`` of lane k (its state, memory and end-of-substep reference) into its R_OBS
+    rows; ``lo``/``hi`` are the bounds as tuples (written out: a loop would not vectorise)."""
+    r = (s[_at(R_REF1, k)], s[_at(R_REF1 + 1, k)], s[_at(R_REF1 + 2, k)], s[_at(R_REF1 + 3, k)],
+         s[_at(R_REF1 + 4, k)], s[_at(R_REF1 + 5, k)], s[_at(R_REF1 + 6, k)], s[_at(R_REF1 + 7, k)])  # fmt: skip
+    o = observation(lane_state(s, k), r, s[_at(R_MEM, k)], s[_at(R_MEM + 1, k)], u_hover, u_scale)
+    s[_at(R_OBS + 0, k)] = min(max(o[0], lo[0]), hi[0])
+    s[_at(R_OBS + 1, k)] = min(max(o[1], lo[1]), hi[1])
+    s[_at(R_OBS + 2, k)] = min(max(o[2], lo[2]), hi[2])
+    s[_at(R_OBS + 3, k)] = min(max(o[3], lo[3]), hi[3])
+    s[_at(R_OBS + 4, k)] = min(max(o[4], lo[4]), hi[4])
+    s[_at(R_OBS + 5, k)] = min(max(o[5], lo[5]), hi[5])
+    s[_at(R_OBS + 6, k)] = min(max(o[6], lo[6]), hi[6])
+    s[_at(R_OBS + 7, k)] = min(max(o[7], lo[7]), hi[7])
+    s[_at(R_OBS + 8, k)] = min(max(o[8], lo[8]), hi[8])
+    s[_at(R_OBS + 9, k)] = min(max(o[9], lo[9]), hi[9])
+    s[_at(R_OBS + 10, k)] = min(max(o[10], lo[10]), hi[10])
+    s[_at(R_OBS + 11, k)] = min(max(o[11], lo[11]), hi[11])
+    s[_at(R_OBS + 12, k)] = min(max(o[12], lo[12]), hi[12])
+    s[_at(R_OBS + 13, k)] = min(max(o[13], lo[13]), hi[13])
+    s[_at(R_OBS + 14, k)] = min(max(o[14], lo[14]), hi[14])
+    s[_at(R_OBS + 15, k)] = min(max(o[15], lo[15]), hi[15])
+    s[_at(R_OBS + 16, k)] = min(max(o[16], lo[16]), hi[16])
+    s[_at(R_OBS + 17, k)] = min(max(o[17], lo[17]), hi[17])
+    s[_at(R_OBS + 18, k)] = min(max(o[18], lo[18]), hi[18])
+    s[_at(R_OBS + 19, k)] = min(max(o[19], lo[19]), hi[19])
+    s[_at(R_OBS + 20, k)] = min(max(o[20], lo[20]), hi[20])
+    s[_at(R_OBS + 21, k)] = min(max(o[21], lo[21]), hi[21])
+    s[_at(R_OBS + 22, k)] = min(max(o[22], lo[22]), hi[22])
+
+
+@jit
+def observe_block(s, nl, u_hover, u_scale, lo, hi):
+    for k in range(nl):
+        observe_lane(s, k, u_hover, u_scale, lo, hi)
 
 
 @jit
@@ -434,8 +479,8 @@ def rollout_kernel(x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, 
 
 @jit
 def _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, g0,
-               action, prev_action, mode, cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-               obs, reward, reward_terms, codes, trunc, acc, scratch):
+               action, prev_action, mode, cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low,
+               obs_high, obs_lo, obs_hi, weights, obs, reward, reward_terms, codes, trunc, acc, scratch):
     s = scratch[b]
     lo = b * BLOCK
     nl = min(BLOCK, x.shape[0] - lo)
@@ -488,14 +533,18 @@ def _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, 
             i = lo + k
             set_lane_substep(s, k, refs, i, j, terms, (step[i] * n_sub + j) * dt, dt, step[i] == 0 and j == 0)
         substep_block(law, s, nl, dt, cc, u_hover, u_scale, cap2)
+    observe_block(s, nl, u_hover, u_scale, obs_lo, obs_hi)
     lim2 = limits[1] * limits[1]
     for k in range(nl):
         i = lo + k
         code = state_code(lane_state(s, k), (refs[i, n_sub, 0], refs[i, n_sub, 1], refs[i, n_sub, 2]), limits)
-        if code != CODE_NONFINITE:  # a non-finite state is dropped: the env keeps its last finite one
+        if code != CODE_NONFINITE:
             store_lane(s, k, x, mem, i)
+            for c in range(OBS_SIZE):
+                obs[i, c] = s[_at(R_OBS + c, k)]
+        else:  # a non-finite state is dropped: the env keeps its last finite one, and observes it
+            observe(x, i, refs, n_sub, mem, u_hover, u_scale, obs_low, obs_high, obs)
         codes[i] = code
-        observe(x, i, refs, n_sub, mem, u_hover, u_scale, obs_low, obs_high, obs)
         # reward terms (see RewardWeights): integrals over the env step at the dt resolution
         effort, sx, sy, sz, spsi, scap, sabs, min_cos = _r6(s, R_SUM, k) + (s[_at(R_SUM + 6, k)], s[_at(R_SUM + 7, k)])
         if code == CODE_NONFINITE:  # the error sums are not finite: charge the limits
@@ -536,6 +585,12 @@ def _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, 
 
 
 @jit
+def _tuple23(a):
+    return (a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11], a[12], a[13], a[14], a[15],
+            a[16], a[17], a[18], a[19], a[20], a[21], a[22])  # fmt: skip
+
+
+@jit
 def termination_penalty(remaining_steps, dte, weights, limits):
     """The termination term of the reward: the position term at the limit for every remaining
     second of the episode, times ``weights[4]``."""
@@ -564,10 +619,11 @@ def env_step_kernel(x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p
     uh = (u_hover[0], u_hover[1], u_hover[2], u_hover[3])
     us = (u_scale[0], u_scale[1], u_scale[2], u_scale[3])
     g0 = gain_tuple(base_gains, 0, _ONES6)
+    olo, ohi = _tuple23(obs_low), _tuple23(obs_high)
     for b in nb.prange(scratch.shape[0]):
-        _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, g0, action, prev_action, mode, c,
-                   dt, n_sub, uh, us, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                   obs, reward, reward_terms, codes, trunc, acc, scratch)
+        _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, g0,
+                   action, prev_action, mode, c, dt, n_sub, uh, us, residual_scale, log_gain_range, limits, obs_low,
+                   obs_high, olo, ohi, weights, obs, reward, reward_terms, codes, trunc, acc, scratch)
 
 
 def _serial_twin(kernel, name: str):
