@@ -211,13 +211,15 @@ def prepare_lane(mode, s, k, g0, log_gain_range, residual_scale):
     ``gains`` and ``residual`` modes, the gains and output corrections its action gives (``g0``:
     the base gains as 18 numbers, see gain_tuple)."""
     _w6(s, R_TR, k, angle_trig(_r12(s, R_X, k)))
-    if mode == MODE_GAINS:
-        a = _r6(s, R_ACT, k)
-        r = log_gain_range
+    if mode != MODE_DIRECT:  # (direct mode runs no cascade)
         _w6(s, R_G, k, g0[:6])
         _w6(s, R_G + 6, k, g0[6:12])
         _w6(s, R_G + 12, k, g0[12:])
-        # (written out: a loop here would not be unrolled before vectorisation)
+    if mode == MODE_GAINS:
+        a = _r6(s, R_ACT, k)
+        r = log_gain_range
+        # the output gains scaled by the action (written out: a loop here would not be unrolled
+        # before vectorisation)
         s[_at(R_G + 2, k)] = g0[2] * exp(a[0] * r)
         s[_at(R_G + 5, k)] = g0[5] * exp(a[1] * r)
         s[_at(R_G + 8, k)] = g0[8] * exp(a[2] * r)
@@ -228,9 +230,6 @@ def prepare_lane(mode, s, k, g0, log_gain_range, residual_scale):
     elif mode == MODE_RESIDUAL:
         a = _r6(s, R_ACT, k)
         q = residual_scale
-        _w6(s, R_G, k, g0[:6])
-        _w6(s, R_G + 6, k, g0[6:12])
-        _w6(s, R_G + 12, k, g0[12:])
         _w6(s, R_RES, k, (a[0] * q * g0[2], a[1] * q * g0[5], a[2] * q * g0[8], a[3] * q * g0[11], a[4] * q * g0[14],
                           a[5] * q * g0[17]))
 
@@ -521,7 +520,7 @@ def _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, 
             load_lane_params(s, k, p, i, dt)
             p_changed[i] = False
     prepare_block(mode, s, nl, g0, log_gain_range, residual_scale)
-    cap2 = limits[1] * limits[1]
+    lim2 = limits[1] * limits[1]
     for j in range(n_sub):
         sine_sum_block(s, nl, j + 1, dt)
         for k in range(nl):
@@ -532,9 +531,8 @@ def _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, 
         for k in range(nl):
             i = lo + k
             set_lane_substep(s, k, refs, i, j, terms, (step[i] * n_sub + j) * dt, dt, step[i] == 0 and j == 0)
-        substep_block(law, s, nl, dt, cc, u_hover, u_scale, cap2)
+        substep_block(law, s, nl, dt, cc, u_hover, u_scale, lim2)
     observe_block(s, nl, u_hover, u_scale, obs_lo, obs_hi)
-    lim2 = limits[1] * limits[1]
     for k in range(nl):
         i = lo + k
         code = state_code(lane_state(s, k), (refs[i, n_sub, 0], refs[i, n_sub, 1], refs[i, n_sub, 2]), limits)
@@ -707,10 +705,24 @@ def reset_memory(x, i, refs, gains, cc, mem):
 
 
 @jit
-def reset_vehicle(i, x, mem, refs, coefs, custom, n_sub, dt, gains, cc, u_hover, u_scale, obs_low, obs_high, obs):
-    """The compiled part of resetting vehicle i (its state and parameters already written): the
-    references of step 0 (from its SineSum coefficients unless ``custom[i]``, whose references
-    the caller wrote), the cascade memory, the first observation."""
+def reset_vehicle(i, x, mem, refs, coefs, custom, n_sub, dt, gains, cc, u_hover, u_scale, obs_low, obs_high, obs,
+                  step, n_steps, episode_steps, prev_action, acc, codes):
+    """The compiled part of starting vehicle i's episode (its initial state in ``x[i, :12]``, its
+    parameters, trajectory and disturbance already written), for every reset path: the rotors at
+    the controller's hover thrust, the step counters (``episode_steps`` env steps), the previous
+    action, the episode sums and the termination code cleared, the references of step 0 (from
+    its SineSum coefficients unless ``custom[i]``, whose references the caller wrote), the
+    cascade memory, the first observation."""
+    for k in range(4):
+        x[i, 12 + k] = u_hover[k]
+    step[i] = 0
+    n_steps[i] = episode_steps
+    for k in range(prev_action.shape[1]):
+        prev_action[i, k] = 0.0
+    for k in range(acc.shape[1]):
+        acc[i, k] = 0.0
+    acc[i, 6] = math.cos(x[i, 0]) * math.cos(x[i, 2])  # (the smallest cos(tilt) so far)
+    codes[i] = CODE_OK
     if not custom[i]:
         sine_sum_row(coefs, i, 0, 0, n_sub, dt, refs)
     reset_memory(x, i, refs, gains, cc, mem)

@@ -221,21 +221,13 @@ def sample_task(g, tc, code, ranges, cum, i, x0, coefs, terms, scratch):
 
 
 @exact_jit
-def reset_sampled(idx, gens, tc, code, ranges, cum, n_steps_task, x, u_hover, coefs, coefs_changed, terms, step, n_steps, prev_action, acc,
-                  codes, scratch, mem, refs, custom, n_sub, dt, gains, cc, u_scale, obs_low, obs_high, obs):
+def reset_sampled(idx, gens, tc, code, ranges, cum, n_steps_task, x, u_hover, coefs, coefs_changed, terms, step, n_steps,
+                  prev_action, acc, codes, scratch, mem, refs, custom, n_sub, dt, gains, cc, u_scale, obs_low, obs_high,
+                  obs):
     """Reset envs ``idx``, each with a task drawn from its generator ``gens[i]``: what
     ``EnvBatch.reset_env`` does for a TaskDistribution (see there), compiled."""
     for i in idx:
         sample_task(gens[i], tc, code, ranges, cum, i, x, coefs, terms, scratch)
         coefs_changed[i] = True
-        for k in range(4):
-            x[i, 12 + k] = u_hover[k]  # rotors start at the controller's hover thrust
-        step[i] = 0
-        n_steps[i] = n_steps_task
-        for k in range(prev_action.shape[1]):
-            prev_action[i, k] = 0.0
-        for k in range(acc.shape[1]):
-            acc[i, k] = 0.0
-        acc[i, 6] = math.cos(x[i, 0]) * math.cos(x[i, 2])
-        codes[i] = 0
-        reset_vehicle(i, x, mem, refs, coefs, custom, n_sub, dt, gains, cc, u_hover, u_scale, obs_low, obs_high, obs)
+        reset_vehicle(i, x, mem, refs, coefs, custom, n_sub, dt, gains, cc, u_hover, u_scale, obs_low, obs_high, obs,
+                      step, n_steps, n_steps_task, prev_action, acc, codes)

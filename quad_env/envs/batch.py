@@ -120,7 +120,6 @@ class EnvBatch:
             self.p_changed[i] = True
         self.vehicle[i] = vehicle
         self.x[i, :12] = x0
-        self.x[i, 12:] = self.u_hover  # rotors start at the controller's hover thrust
         if isinstance(traj, SineSum):
             self.coefs[i] = traj.coefficients
             self.custom[i] = None
@@ -136,18 +135,17 @@ class EnvBatch:
         self.terms[i] = 0.0
         self.terms[i, :, 0] = KIND_NONE
         self.terms[i, : len(terms)] = terms
-        self.step_idx[i] = 0
-        self.n_steps[i] = max(1, int(round(scenario.duration / cfg.dt_env)))
-        if self.max_steps is not None:
-            self.n_steps[i] = min(self.n_steps[i], self.max_steps)
-        self.prev_action[i] = 0.0
-        self.acc[i] = 0.0
-        self.acc[i, 6] = math.cos(x0[0]) * math.cos(x0[2])
-        self.codes[i] = CODE_OK
+        self.step_idx[i] = 0  # (the custom references of step 0 are read at step 0)
         if self.custom[i] is not None:
             self._custom_refs(i)
         reset_vehicle(i, self.x, self.mem, self.refs, self.coefs, self.is_custom, cfg.decimation, cfg.dt, self.gains,
-                      self.cc, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
+                      self.cc, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs, self.step_idx,
+                      self.n_steps, self._episode_steps(scenario.duration), self.prev_action, self.acc, self.codes)
+
+    def _episode_steps(self, duration: float) -> int:
+        """Env steps of an episode of ``duration`` s (at least one; capped by max_steps)."""
+        n = max(1, int(round(duration / self.cfg.dt_env)))
+        return n if self.max_steps is None else min(n, self.max_steps)
 
     def _grow_terms(self, k: int) -> None:
         if k > self.terms.shape[1]:
@@ -169,9 +167,7 @@ class EnvBatch:
                 self.reset_env(i, rngs[i])
         if not fast:
             return
-        n_steps = max(1, int(round(cfg.task.duration / cfg.dt_env)))
-        if self.max_steps is not None:
-            n_steps = min(n_steps, self.max_steps)
+        n_steps = self._episode_steps(cfg.task.duration)
         for i in fast:
             self.scenarios[i] = None  # (drawn into the arrays; not built as an object)
         reset_sampled(np.array(fast, dtype=np.int64), generators(), tc.constants, tc.family_codes, tc.family_ranges,
