@@ -32,12 +32,11 @@ from quad_env.cascade import (
     gain_tuple,
     law_gains,
     load_cc,
-    load_integrals,
     wrap_angle,
 )
 from quad_env.dynamics import angle_trig, disturbance_stages, jit, lag_factors, load_state, parallel_jit, rk4_lag_step
 from quad_env.params import QuadParams
-from quad_env.trajectory import AXIS_COEFFS
+from quad_env.trajectory import AXIS_COEFFS, N_SINES
 from quad_env.vecmath import exp, sincos
 
 MODE_GAINS = 0
@@ -60,12 +59,14 @@ def default_u_scale() -> np.ndarray:
 # --- the block of vehicles ------------------------------------------------------------------
 #: Vehicles are stepped in blocks of BLOCK.  A block's working state lives in one scratch row of
 #: ``ROWS * BLOCK`` numbers, structure of arrays: quantity r of lane k at ``r * BLOCK + k``.
-#: The loops over a block's lanes (:func:`prepare_block`, :func:`sine_sum_block`,
-#: :func:`substep_block`) have no calls left after inlining, no array views and only
+#: The loops over a block's lanes (:func:`prepare_block`, :func:`start_substep_block`,
+#: :func:`substep_block`, :func:`observe_block`) have no calls left after inlining, no array views and only
 #: unit-stride, constant-offset memory accesses, so LLVM turns them into SIMD code (several
 #: vehicles per instruction); the loops that gather a block's inputs from the envs' arrays and
 #: scatter its results back are plain scalar code.
 BLOCK = 32
+#: Rows kept from one env step to the next (a lane is *resident*: the env kernel reloads them
+#: from the envs' arrays only when ``reload[i]`` says that vehicle changed outside the kernel):
 R_X = 0  # 16 rows: the 12 states, the applied U1..U4
 R_TR = 16  # 6 rows: angle_trig of the state
 R_MEM = 22  # 8 rows: previous desired roll and pitch, six PID integrals (the memory row)
@@ -74,22 +75,22 @@ R_LAG = 50  # 3 rows: lag_factors
 R_G = 53  # 18 rows: the cascade's gains (law_gains)
 R_RES = 71  # 6 rows: the correction added to each loop's output
 R_UD = 77  # 4 rows: the held command (direct mode)
-R_REF = 81  # 8 rows: the reference at the substep's start
-R_REF1 = 89  # 8 rows: the reference at its end
-R_D = 97  # 18 rows: the disturbance at the three RK4 stage times
-R_FIRST = 115  # 1 row: 1.0 on the episode's first substep (the desired-angle rates are zero)
-R_SUM = 116  # 8 rows: the sums of substep_lane
-R_UC = 124  # 4 rows: the last commanded U
-R_ACT = 128  # 6 rows: the env's action
-R_COEF = 134  # 44 rows: the SineSum coefficients of the vehicle's trajectory (4 axes x 11)
-R_SS = 178  # 8 rows: the trajectory's reference at a substep (values, then rates)
-R_N0 = 186  # 1 row: the index of the env step's first substep
-ROWS = 187
-#: 23 rows: the observation, written after the env step's last substep over the rows of the
-#: gains and corrections (R_G, R_RES), which prepare_block rewrites at the next step
-R_OBS = R_G
+R_REF1 = 81  # 8 rows: the reference at the substep's end (values, then rates)
+R_COEF = 89  # 44 rows: the SineSum coefficients of the vehicle's trajectory (4 axes x 11)
+R_NSIN = 133  # 1 row: how many of those sinusoids are in use (see sine_count)
+#: Rows of one env step or substep:
+R_SUM = 134  # 8 rows: the sums of substep_lane
+R_UC = 142  # 4 rows: the last commanded U
+R_ACT = 146  # 6 rows: the env's action
+R_N0 = 152  # 1 row: the index of the env step's first substep
+R_FIRST = 153  # 1 row: 1.0 on the episode's first substep (the desired-angle rates are zero)
+R_REF = 154  # 8 rows: the reference at the substep's start
+R_D = 162  # 18 rows: the disturbance at the three RK4 stage times
+ROWS = 180
+#: 23 rows: the observation, written after the env step's last substep over the substep's input
+#: rows (R_REF, R_D), which the next substep rewrites before reading them
+R_OBS = R_REF
 N_SUMS = 8
-_ZEROS18 = (0.0,) * 18
 
 
 def block_scratch(n: int) -> np.ndarray:
@@ -206,15 +207,22 @@ def substep_lane(law, s, k, dt, cc, u_hover, u_scale, cap2):
 
 
 @jit
-def prepare_lane(mode, s, k, g0, log_gain_range, residual_scale):
-    """What follows from lane k's loaded rows: the trig of its attitude and, in the env's
-    ``gains`` and ``residual`` modes, the gains and output corrections its action gives (``g0``:
-    the base gains as 18 numbers, see gain_tuple)."""
+def trig_lane(s, k):
+    """Lane k's attitude trig (R_TR) from its state."""
     _w6(s, R_TR, k, angle_trig(_r12(s, R_X, k)))
-    if mode != MODE_DIRECT:  # (direct mode runs no cascade)
-        _w6(s, R_G, k, g0[:6])
-        _w6(s, R_G + 6, k, g0[6:12])
-        _w6(s, R_G + 12, k, g0[12:])
+
+
+@jit
+def trig_block(s, nl):
+    for k in range(nl):
+        trig_lane(s, k)
+
+
+@jit
+def prepare_lane(mode, s, k, g0, log_gain_range, residual_scale):
+    """What lane k's action (R_ACT) gives in the env's ``gains`` and ``residual`` modes: the
+    scaled output gains, or the output corrections (``g0``: the base gains as 18 numbers, see
+    gain_tuple; the other gain rows hold them from the lane's loading on)."""
     if mode == MODE_GAINS:
         a = _r6(s, R_ACT, k)
         r = log_gain_range
@@ -226,7 +234,6 @@ def prepare_lane(mode, s, k, g0, log_gain_range, residual_scale):
         s[_at(R_G + 11, k)] = g0[11] * exp(a[3] * r)
         s[_at(R_G + 14, k)] = g0[14] * exp(a[4] * r)
         s[_at(R_G + 17, k)] = g0[17] * exp(a[5] * r)
-        _w6(s, R_RES, k, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     elif mode == MODE_RESIDUAL:
         a = _r6(s, R_ACT, k)
         q = residual_scale
@@ -236,16 +243,14 @@ def prepare_lane(mode, s, k, g0, log_gain_range, residual_scale):
 
 @jit
 def prepare_block(mode, s, nl, g0, log_gain_range, residual_scale):
-    """prepare_lane on lanes 0..nl-1 (the mode as a constant in each loop)."""
+    """prepare_lane on lanes 0..nl-1 (the mode as a constant in each loop; direct mode has
+    nothing to prepare)."""
     if mode == MODE_GAINS:
         for k in range(nl):
             prepare_lane(MODE_GAINS, s, k, g0, log_gain_range, residual_scale)
     elif mode == MODE_RESIDUAL:
         for k in range(nl):
             prepare_lane(MODE_RESIDUAL, s, k, g0, log_gain_range, residual_scale)
-    else:
-        for k in range(nl):
-            prepare_lane(MODE_DIRECT, s, k, g0, log_gain_range, residual_scale)
 
 
 @jit
@@ -265,12 +270,17 @@ def substep_block(law, s, nl, dt, cc, u_hover, u_scale, cap2):
 
 @jit
 def load_lane(s, k, x, mem, i):
-    """Vehicle i's state and memory into lane k; the sums start at zero (min cos(tilt) at 1).
-    ``prepare_block`` then derives the rest."""
+    """Vehicle i's state, its attitude trig and its memory into lane k."""
     for c in range(16):
         s[_at(R_X + c, k)] = x[i, c]
+    trig_lane(s, k)
     for c in range(MEM_SIZE):
         s[_at(R_MEM + c, k)] = mem[i, c]
+
+
+@jit
+def start_sums(s, k):
+    """Lane k's sums (substep_lane) at zero, the smallest cos(tilt) at 1."""
     for c in range(N_SUMS):
         s[_at(R_SUM + c, k)] = 0.0
     s[_at(R_SUM + 7, k)] = 1.0
@@ -278,13 +288,33 @@ def load_lane(s, k, x, mem, i):
 
 @jit
 def load_lane_params(s, k, p, i, dt):
-    """Vehicle i's parameters and the lag factors they give for substeps of dt into lane k.
-    They stay there across env steps: the env reloads them only when they change."""
+    """Vehicle i's parameters and the lag factors they give for substeps of dt into lane k."""
     for c in range(20):
         s[_at(R_P + c, k)] = p[i, c]
     lag = lag_factors(p[i], dt)
     for c in range(3):
         s[_at(R_LAG + c, k)] = lag[c]
+
+
+@jit
+def sine_count(coefs, i):
+    """How many of vehicle i's sinusoids per axis the SineSum needs: one more than the index of
+    the last one with a non-zero amplitude on any axis (the ones after it add exact zeros)."""
+    n = 0
+    for a in range(4):
+        for m in range(N_SINES):
+            if coefs[i, a, 2 + 3 * m] != 0.0:
+                n = max(n, m + 1)
+    return n
+
+
+@jit
+def load_lane_coefs(s, k, coefs, i):
+    """Vehicle i's SineSum coefficients (and how many sinusoids they use) into lane k."""
+    for a in range(4):
+        for c in range(AXIS_COEFFS):
+            s[_at(R_COEF + AXIS_COEFFS * a + c, k)] = coefs[i, a, c]
+    s[_at(R_NSIN, k)] = sine_count(coefs, i)
 
 
 @jit
@@ -297,13 +327,18 @@ def set_lane_gains(s, k, g, res):
 
 
 @jit
-def set_lane_substep(s, k, refs, i, j, terms, t, dt, first):
-    """Lane k's inputs of one substep: vehicle i's references ``refs[i, j]`` and
-    ``refs[i, j + 1]``, its disturbance at the stage times from t, the first-substep flag."""
+def set_lane_refs(s, k, refs, i, j):
+    """Lane k's references of one substep: vehicle i's ``refs[i, j]`` and ``refs[i, j + 1]``."""
     for c in range(8):
         s[_at(R_REF + c, k)] = refs[i, j, c]
     for c in range(8):
         s[_at(R_REF1 + c, k)] = refs[i, j + 1, c]
+
+
+@jit
+def set_lane_disturbance(s, k, terms, i, t, dt, first):
+    """Lane k's other inputs of one substep from t: vehicle i's disturbance at the RK4 stage
+    times, the first-substep flag."""
     d = disturbance_stages(terms, i, t, dt)
     for a in range(3):
         for c in range(6):
@@ -427,13 +462,14 @@ def _rollout_block(b, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limit
         if limit_code(x, i, refs, i, 0, limits) != CODE_OK:
             diverged_at[i] = 0
         load_lane(s, k, x, mem, i)
+        start_sums(s, k)
         load_lane_params(s, k, p, i, dt)
         set_lane_gains(s, k, law_gains(law, gains, i, _ONES6), _ZEROS6)
-    prepare_block(MODE_DIRECT, s, nl, _ZEROS18, 0.0, 0.0)  # (the attitude trig only)
     cap2 = limits[1] * limits[1]
     for step in range(n_steps):
         for k in range(nl):
-            set_lane_substep(s, k, refs, lo + k, step, terms, step * dt, dt, step == 0)
+            set_lane_refs(s, k, refs, lo + k, step)
+            set_lane_disturbance(s, k, terms, lo + k, step * dt, dt, step == 0)
         substep_block(law, s, nl, dt, cc, u_hover, u_scale, cap2)
         for k in range(nl):
             i = lo + k
@@ -477,28 +513,37 @@ def rollout_kernel(x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, 
 
 
 @jit
-def _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, g0,
-               action, prev_action, mode, cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low,
-               obs_high, obs_lo, obs_hi, weights, obs, reward, reward_terms, codes, trunc, acc, scratch):
+def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, g0, action, prev_action,
+               mode, cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, obs_lo,
+               obs_hi, weights, obs, reward, reward_terms, codes, trunc, acc, scratch):
     s = scratch[b]
     lo = b * BLOCK
     nl = min(BLOCK, x.shape[0] - lo)
     n_act = action.shape[1]
     dte = dt * n_sub
     law = LAW_NONE if mode == MODE_DIRECT else LAW_FLC  # the env's cascade is the FLC
+    n_sin = 0  # the most sinusoids a lane of the block uses
+    any_custom = False
     for k in range(nl):
         i = lo + k
         for j in range(n_act):  # finite actions outside [-1, 1] are clipped (the caller owns this array)
             action[i, j] = min(max(action[i, j], -1.0), 1.0)
-        if not custom[i] and step[i] > 0:  # (step 0's references were written at reset)
-            # this step starts where the last one ended: only the new substeps are evaluated
+        if custom[i]:
+            any_custom = True
+        elif step[i] > 0:  # (step 0's references were written at reset)
+            # this step starts where the last one ended (its end reference is in R_REF1)
             for c in range(refs.shape[2]):
                 refs[i, 0, c] = refs[i, n_sub, c]
-        if coefs_changed[i]:
-            for a in range(4):
-                for c in range(AXIS_COEFFS):
-                    s[_at(R_COEF + AXIS_COEFFS * a + c, k)] = coefs[i, a, c]
-            coefs_changed[i] = False
+        if reload[i]:  # vehicle i changed outside the kernel: its lane is loaded again
+            load_lane(s, k, x, mem, i)
+            load_lane_params(s, k, p, i, dt)
+            load_lane_coefs(s, k, coefs, i)
+            set_lane_gains(s, k, g0, _ZEROS6)  # (prepare_block writes the part the action sets)
+            for c in range(8):
+                s[_at(R_REF1 + c, k)] = refs[i, 0, c]
+            reload[i] = False
+        n_sin = max(n_sin, np.int64(s[_at(R_NSIN, k)]))
+        start_sums(s, k)
         s[_at(R_N0, k)] = step[i] * n_sub
         if mode != MODE_DIRECT:  # prepare_block turns the action into gains or corrections
             for j in range(6):
@@ -509,39 +554,38 @@ def _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, 
             for c in range(4):
                 s[_at(R_UD + c, k)] = ud[c]
             # the base cascade's desired angles, kept for the observation (its memory)
-            xs = load_state(x, i)
-            tr = angle_trig(xs)
-            out = cascade_law(LAW_FLC, error_features(xs, refs, i, 0), tr[1] * tr[3], mem[i, 0], mem[i, 1], step[i] == 0,
-                              gain_tuple(base_gains, 0, _ONES6), _ZEROS6, load_integrals(mem, i), cc)
-            mem[i, 0] = out[4]
-            mem[i, 1] = out[5]
-        load_lane(s, k, x, mem, i)
-        if p_changed[i]:
-            load_lane_params(s, k, p, i, dt)
-            p_changed[i] = False
+            xs = _r12(s, R_X, k)
+            tr = _r6(s, R_TR, k)
+            out = cascade_law(LAW_FLC, error_features(xs, refs, i, 0), tr[1] * tr[3], s[_at(R_MEM, k)],
+                              s[_at(R_MEM + 1, k)], step[i] == 0, g0, _ZEROS6, _r6(s, R_MEM + 2, k), cc)
+            s[_at(R_MEM, k)] = out[4]
+            s[_at(R_MEM + 1, k)] = out[5]
     prepare_block(mode, s, nl, g0, log_gain_range, residual_scale)
     lim2 = limits[1] * limits[1]
     for j in range(n_sub):
-        sine_sum_block(s, nl, j + 1, dt)
+        start_substep_block(s, nl, j + 1, dt, n_sin)
+        if any_custom:  # (their coefficients are zeros: the sine sum gave zeros)
+            for k in range(nl):
+                if custom[lo + k]:
+                    set_lane_refs(s, k, refs, lo + k, j)
         for k in range(nl):
             i = lo + k
-            if not custom[i] and step[i] > 0:
-                for c in range(8):
-                    refs[i, j + 1, c] = s[_at(R_SS + c, k)]
-        for k in range(nl):
-            i = lo + k
-            set_lane_substep(s, k, refs, i, j, terms, (step[i] * n_sub + j) * dt, dt, step[i] == 0 and j == 0)
+            set_lane_disturbance(s, k, terms, i, (step[i] * n_sub + j) * dt, dt, step[i] == 0 and j == 0)
         substep_block(law, s, nl, dt, cc, u_hover, u_scale, lim2)
     observe_block(s, nl, u_hover, u_scale, obs_lo, obs_hi)
     for k in range(nl):
         i = lo + k
-        code = state_code(lane_state(s, k), (refs[i, n_sub, 0], refs[i, n_sub, 1], refs[i, n_sub, 2]), limits)
+        if not custom[i]:
+            for c in range(8):
+                refs[i, n_sub, c] = s[_at(R_REF1 + c, k)]
+        code = state_code(lane_state(s, k), (s[_at(R_REF1, k)], s[_at(R_REF1 + 1, k)], s[_at(R_REF1 + 2, k)]), limits)
         if code != CODE_NONFINITE:
             store_lane(s, k, x, mem, i)
             for c in range(OBS_SIZE):
                 obs[i, c] = s[_at(R_OBS + c, k)]
         else:  # a non-finite state is dropped: the env keeps its last finite one, and observes it
             observe(x, i, refs, n_sub, mem, u_hover, u_scale, obs_low, obs_high, obs)
+            reload[i] = True
         codes[i] = code
         # reward terms (see RewardWeights): integrals over the env step at the dt resolution
         effort, sx, sy, sz, spsi, scap, sabs, min_cos = _r6(s, R_SUM, k) + (s[_at(R_SUM + 6, k)], s[_at(R_SUM + 7, k)])
@@ -596,32 +640,38 @@ def termination_penalty(remaining_steps, dte, weights, limits):
 
 
 @parallel_jit
-def env_step_kernel(x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, action,
-                    prev_action, mode, cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
+                    cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                     obs, reward, reward_terms, codes, trunc, acc, scratch):
     """One env step of N envs (the vector env and the single env, N = 1).
 
-    ``step`` (N,) is each env's env-step index and ``n_steps`` its episode length; ``refs``
-    (N, n_sub + 1, 8) the references at the substeps and at the end of the step, filled here from
-    ``coefs`` unless ``custom[i]`` (then the caller filled them; for step 0, ``reset_vehicle``
-    did), read into the scratch where ``coefs_changed[i]`` (then cleared); ``p`` (N, 20) the vehicles' parameters, read into the scratch where ``p_changed[i]``
-    (which is then cleared: set it whenever row i of ``p`` changes); ``base_gains`` (1, 6, 3);
-    ``scratch`` is ``block_scratch(N)``;
-    ``weights`` = (position, yaw, effort, smoothness, termination).  Writes observations
-    (N, OBS_SIZE), rewards (N,) and their five terms (N, 5), termination codes (N,), the
-    time-limit flags (N,) (``step`` is advanced here), and
-    accumulates the episode metrics in ``acc`` (N, 7) = ISE x, y, z, psi, IAE position, effort,
-    min cos(tilt) (start it at 1).  A non-finite state is rolled back to the last finite one (so observations
-    stay finite)."""
+    ``scratch`` is ``block_scratch(N)``, kept by the caller from one step to the next: each
+    vehicle's lane in it holds the vehicle (state, memory, parameters, trajectory coefficients,
+    current reference) between steps, and is loaded again from the arrays below only where
+    ``reload[i]`` is set (then cleared).  Whoever changes row i of ``x``, ``mem``, ``p``,
+    ``coefs`` or ``refs[i, 0]`` outside this kernel sets ``reload[i]`` (``reset_vehicle`` does).
+    The kernel writes ``x`` and ``mem`` back after every step.
+
+    ``step`` (N,) is each env's env-step index and ``n_steps`` its episode length; ``p`` (N, 20)
+    the vehicles' parameters; ``coefs`` (N, 4, 11) the SineSum coefficients of their
+    trajectories; ``refs`` (N, n_sub + 1, 8) the references at the substeps and at the end of
+    the step: filled by the caller where ``custom[i]`` (for step 0, by ``reset_vehicle``);
+    otherwise evaluated here from the coefficients, and only ``refs[i, 0]`` (the start of the
+    step) and ``refs[i, n_sub]`` (its end) are written.  ``base_gains`` (1, 6, 3); ``weights``
+    = (position, yaw, effort, smoothness, termination).  Writes observations (N, OBS_SIZE),
+    rewards (N,) and their five terms (N, 5), termination codes (N,), the time-limit flags (N,)
+    (``step`` is advanced here), and accumulates the episode metrics in ``acc`` (N, 7) = ISE x,
+    y, z, psi, IAE position, effort, min cos(tilt) (start it at 1).  A non-finite state is
+    rolled back to the last finite one (so observations stay finite)."""
     c = load_cc(cc)
     uh = (u_hover[0], u_hover[1], u_hover[2], u_hover[3])
     us = (u_scale[0], u_scale[1], u_scale[2], u_scale[3])
     g0 = gain_tuple(base_gains, 0, _ONES6)
     olo, ohi = _tuple23(obs_low), _tuple23(obs_high)
     for b in nb.prange(scratch.shape[0]):
-        _env_block(b, x, mem, step, n_steps, coefs, coefs_changed, custom, refs, p, p_changed, terms, base_gains, g0,
-                   action, prev_action, mode, c, dt, n_sub, uh, us, residual_scale, log_gain_range, limits, obs_low,
-                   obs_high, olo, ohi, weights, obs, reward, reward_terms, codes, trunc, acc, scratch)
+        _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, g0, action, prev_action,
+                   mode, c, dt, n_sub, uh, us, residual_scale, log_gain_range, limits, obs_low, obs_high, olo, ohi,
+                   weights, obs, reward, reward_terms, codes, trunc, acc, scratch)
 
 
 def _serial_twin(kernel, name: str):
@@ -639,12 +689,24 @@ rollout_serial = _serial_twin(rollout_kernel, "rollout_serial")
 
 
 @jit
-def _axis(c0, c1, a0, w0, p0, a1, w1, p1, a2, w2, p2, t):
-    s0, k0 = sincos(w0 * t + p0)
-    s1, k1 = sincos(w1 * t + p1)
-    s2, k2 = sincos(w2 * t + p2)
-    v = c0 + c1 * t + a0 * s0 + a1 * s1 + a2 * s2
-    r = c1 + a0 * w0 * k0 + a1 * w1 * k1 + a2 * w2 * k2
+def _axis(n, c0, c1, a0, w0, p0, a1, w1, p1, a2, w2, p2, t):
+    """One axis of a SineSum at time t (value, rate) from its first n sinusoids (n = 0..3, a
+    constant where it is inlined).  The sinusoids after the first n must have zero amplitude:
+    they would add exact zeros, so every n from there on gives the same bits."""
+    v = c0 + c1 * t
+    r = c1
+    if n >= 1:
+        s0, k0 = sincos(w0 * t + p0)
+        v = v + a0 * s0
+        r = r + a0 * w0 * k0
+    if n >= 2:
+        s1, k1 = sincos(w1 * t + p1)
+        v = v + a1 * s1
+        r = r + a1 * w1 * k1
+    if n >= 3:
+        s2, k2 = sincos(w2 * t + p2)
+        v = v + a2 * s2
+        r = r + a2 * w2 * k2
     return v, r
 
 
@@ -656,38 +718,54 @@ def sine_sum_row(coefs, i, step, j0, n_sub, dt, out):
     for j in range(j0, n_sub + 1):
         t = (step * n_sub + j) * dt
         for a in range(4):
-            v, r = _axis(coefs[i, a, 0], coefs[i, a, 1], coefs[i, a, 2], coefs[i, a, 3], coefs[i, a, 4], coefs[i, a, 5],
-                         coefs[i, a, 6], coefs[i, a, 7], coefs[i, a, 8], coefs[i, a, 9], coefs[i, a, 10], t)
+            v, r = _axis(N_SINES, coefs[i, a, 0], coefs[i, a, 1], coefs[i, a, 2], coefs[i, a, 3], coefs[i, a, 4],
+                         coefs[i, a, 5], coefs[i, a, 6], coefs[i, a, 7], coefs[i, a, 8], coefs[i, a, 9], coefs[i, a, 10],
+                         t)
             out[i, j, a] = v
             out[i, j, 4 + a] = r
 
 
 @jit
-def _lane_axis(s, k, a, t):
-    """Axis a of lane k's SineSum at time t into its R_SS rows (value, rate)."""
+def _lane_axis(n, s, k, a, t):
+    """Axis a of lane k's SineSum at time t into its R_REF1 rows (value, rate)."""
     r0 = R_COEF + AXIS_COEFFS * a
     c = _r6(s, r0, k)
     d = _r4(s, r0 + 6, k)
-    v, r = _axis(c[0], c[1], c[2], c[3], c[4], c[5], d[0], d[1], d[2], d[3], s[_at(r0 + 10, k)], t)
-    s[_at(R_SS + a, k)] = v
-    s[_at(R_SS + 4 + a, k)] = r
+    v, r = _axis(n, c[0], c[1], c[2], c[3], c[4], c[5], d[0], d[1], d[2], d[3], s[_at(r0 + 10, k)], t)
+    s[_at(R_REF1 + a, k)] = v
+    s[_at(R_REF1 + 4 + a, k)] = r
 
 
 @jit
-def sine_sum_lane(s, k, j, dt):
-    """Lane k's reference at substep j of the env step (its SineSum coefficients in the scratch)
-    into the R_SS rows (the axes written out: a loop would not be unrolled before vectorisation)."""
+def start_substep_lane(n, s, k, j, dt):
+    """Lane k's references of substep j of the env step: the last end reference becomes the
+    start one (R_REF), the end one (R_REF1) is its SineSum's, from its first n sinusoids (the
+    axes written out: a loop would not be unrolled before vectorisation)."""
+    _w4(s, R_REF, k, _r4(s, R_REF1, k))
+    _w4(s, R_REF + 4, k, _r4(s, R_REF1 + 4, k))
     t = (s[_at(R_N0, k)] + j) * dt
-    _lane_axis(s, k, 0, t)
-    _lane_axis(s, k, 1, t)
-    _lane_axis(s, k, 2, t)
-    _lane_axis(s, k, 3, t)
+    _lane_axis(n, s, k, 0, t)
+    _lane_axis(n, s, k, 1, t)
+    _lane_axis(n, s, k, 2, t)
+    _lane_axis(n, s, k, 3, t)
 
 
 @jit
-def sine_sum_block(s, nl, j, dt):
-    for k in range(nl):
-        sine_sum_lane(s, k, j, dt)
+def start_substep_block(s, nl, j, dt, n_sin):
+    """start_substep_lane on lanes 0..nl-1, with the most sinusoids any of them uses (as a
+    constant in each loop: a setpoint evaluates no sine, the built-in curves one per axis)."""
+    if n_sin == 0:
+        for k in range(nl):
+            start_substep_lane(0, s, k, j, dt)
+    elif n_sin == 1:
+        for k in range(nl):
+            start_substep_lane(1, s, k, j, dt)
+    elif n_sin == 2:
+        for k in range(nl):
+            start_substep_lane(2, s, k, j, dt)
+    else:
+        for k in range(nl):
+            start_substep_lane(N_SINES, s, k, j, dt)
 
 
 @jit
@@ -706,13 +784,14 @@ def reset_memory(x, i, refs, gains, cc, mem):
 
 @jit
 def reset_vehicle(i, x, mem, refs, coefs, custom, n_sub, dt, gains, cc, u_hover, u_scale, obs_low, obs_high, obs,
-                  step, n_steps, episode_steps, prev_action, acc, codes):
+                  step, n_steps, episode_steps, prev_action, acc, codes, reload):
     """The compiled part of starting vehicle i's episode (its initial state in ``x[i, :12]``, its
     parameters, trajectory and disturbance already written), for every reset path: the rotors at
     the controller's hover thrust, the step counters (``episode_steps`` env steps), the previous
     action, the episode sums and the termination code cleared, the references of step 0 (from
     its SineSum coefficients unless ``custom[i]``, whose references the caller wrote), the
-    cascade memory, the first observation."""
+    cascade memory, the first observation; ``reload[i]`` set, so that the env kernel loads the
+    vehicle anew."""
     for k in range(4):
         x[i, 12 + k] = u_hover[k]
     step[i] = 0
@@ -727,3 +806,4 @@ def reset_vehicle(i, x, mem, refs, coefs, custom, n_sub, dt, gains, cc, u_hover,
         sine_sum_row(coefs, i, 0, 0, n_sub, dt, refs)
     reset_memory(x, i, refs, gains, cc, mem)
     observe(x, i, refs, 0, mem, u_hover, u_scale, obs_low, obs_high, obs)
+    reload[i] = True

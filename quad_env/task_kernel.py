@@ -221,13 +221,12 @@ def sample_task(g, tc, code, ranges, cum, i, x0, coefs, terms, scratch):
 
 
 @exact_jit
-def reset_sampled(idx, gens, tc, code, ranges, cum, n_steps_task, x, u_hover, coefs, coefs_changed, terms, step, n_steps,
+def reset_sampled(idx, gens, tc, code, ranges, cum, n_steps_task, x, u_hover, coefs, reload, terms, step, n_steps,
                   prev_action, acc, codes, scratch, mem, refs, custom, n_sub, dt, gains, cc, u_scale, obs_low, obs_high,
                   obs):
     """Reset envs ``idx``, each with a task drawn from its generator ``gens[i]``: what
     ``EnvBatch.reset_env`` does for a TaskDistribution (see there), compiled."""
     for i in idx:
         sample_task(gens[i], tc, code, ranges, cum, i, x, coefs, terms, scratch)
-        coefs_changed[i] = True
         reset_vehicle(i, x, mem, refs, coefs, custom, n_sub, dt, gains, cc, u_hover, u_scale, obs_low, obs_high, obs,
-                      step, n_steps, n_steps_task, prev_action, acc, codes)
+                      step, n_steps, n_steps_task, prev_action, acc, codes, reload)

@@ -10,11 +10,13 @@ import math
 import numpy as np
 import pytest
 
-from quad_env import ParamRandomization, TaskDistribution
+from quad_env import ParamRandomization, Scenario, TaskDistribution, get_scenario
+from quad_env.core import CODE_OK, sine_sum_row
 from quad_env.dynamics import PARALLEL_MIN
 from quad_env.envs.batch import EPISODE_METRICS, REWARD_TERMS
 from quad_env.envs.env import QuadFLCEnv
 from quad_env.envs.vector import QuadFLCVectorEnv
+from quad_env.trajectory import Setpoint, SineSum, reference_table
 
 #: one-second episodes, so that several autoresets happen within a few hundred steps
 SHORT_TASK = TaskDistribution(duration=1.0)
@@ -103,6 +105,52 @@ def test_list_of_seeds_seeds_each_env():
     again, _ = venv.reset(seed=10)  # an int seeds env i with 10 + i
     assert again[0].tobytes() == obs[0].tobytes()
     assert again[1].tobytes() == QuadFLCEnv().reset(seed=11)[0].tobytes()
+
+
+class WobblyUserTrajectory:
+    """A user trajectory (not a SineSum: its references come from Python)."""
+
+    def reference(self, t):
+        t = np.asarray(t, dtype=np.float64)
+        return np.stack([0.3 * np.sin(t), 0.2 * t, 1.0 + 0.1 * np.cos(2 * t), np.full_like(t, 0.3)], -1)
+
+    def reference_rate(self, t):
+        t = np.asarray(t, dtype=np.float64)
+        return np.stack([0.3 * np.cos(t), np.full_like(t, 0.2), -0.2 * np.sin(2 * t), np.zeros_like(t)], -1)
+
+
+def test_one_block_of_different_trajectories_flies_each_env_as_alone():
+    # the kernel evaluates the SineSums of a block of envs with as many sinusoids as its busiest
+    # env uses, and fills the user trajectories' references beside them: each env must still
+    # fly bit for bit as it does alone, and the end references must be the full SineSum's
+    three_sines = SineSum([[0.1, 0.05, 0.5, 1.0, 0.2, 0.3, 2.0, 1.0, 0.2, 3.0, 0.5],
+                           [0.0, 0.0, 0.0, 0.0, 0.0, 0.4, 1.5, 0.0, 0.0, 0.0, 0.0],
+                           [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.1, 0.7, 0.0],
+                           [0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]])  # fmt: skip
+    scenarios = [Scenario("setpoint", Setpoint(0.5, -0.5, 1.0, 0.2), duration=5.0), get_scenario("paper-ellipse"),
+                 Scenario("three-sines", three_sines, duration=5.0),
+                 Scenario("user", WobblyUserTrajectory(), duration=5.0)]  # fmt: skip
+    kwargs = dict(control="gains", decimation=3)
+    full = QuadFLCVectorEnv(num_envs=len(scenarios), **kwargs)._batch
+    alone = [QuadFLCEnv(**kwargs)._batch for _ in scenarios]
+    for i, sc in enumerate(scenarios):
+        full.reset_env(i, np.random.default_rng(i), {"scenario": sc})
+        alone[i].reset_env(0, np.random.default_rng(i), {"scenario": sc})
+    rng = np.random.default_rng(0)
+    dt_env = full.cfg.dt_env
+    for k in range(150):
+        a = rng.uniform(-0.5, 0.5, (len(scenarios), 6))
+        full.step(a.copy())
+        for i, b in enumerate(alone):
+            b.step(a[i : i + 1].copy())
+            assert full.obs[i].tobytes() == b.obs[0].tobytes(), (i, k)
+            assert full.reward[i] == b.reward[0] and full.codes[i] == b.codes[0] == CODE_OK, (i, k)
+        exact = np.zeros_like(full.refs)  # the three-sine env's references with all three sinusoids
+        sine_sum_row(full.coefs, 2, k, 0, full.cfg.decimation, full.cfg.dt, exact)
+        assert full.refs[2, -1].tobytes() == exact[2, -1].tobytes(), k
+        np.testing.assert_allclose(full.refs[2, -1], reference_table(three_sines, np.array((k + 1) * dt_env)), atol=1e-12)
+        np.testing.assert_allclose(full.refs[3, -1], reference_table(WobblyUserTrajectory(), np.array((k + 1) * dt_env)),
+                                   atol=1e-12)
 
 
 # --- one env driven to divergence inside a batch -------------------------------------------------

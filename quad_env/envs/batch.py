@@ -53,11 +53,11 @@ class EnvBatch:
         self.step_idx = np.zeros(n, dtype=np.int64)
         self.n_steps = np.ones(n, dtype=np.int64)
         self.p = np.tile(config.params.to_array(), (n, 1))
-        self.p_changed = np.ones(n, dtype=np.bool_)  # rows of p the kernel has not read yet
         self.terms = np.zeros((n, 1, TERM_SIZE))
         self.terms[:, :, 0] = KIND_NONE
         self.coefs = np.zeros((n, 4, AXIS_COEFFS))
-        self.coefs_changed = np.ones(n, dtype=np.bool_)  # rows of coefs the kernel has not read yet
+        # envs changed since the kernel last held them in its scratch (see env_step_kernel)
+        self.reload = np.ones(n, dtype=np.bool_)
         self.custom: list[object | None] = [None] * n
         self.refs = np.zeros((n, d + 1, 8))
         self.prev_action = np.zeros((n, config.action_size))
@@ -117,7 +117,6 @@ class EnvBatch:
         self.scenarios[i] = scenario
         if vehicle is not self.vehicle[i]:  # (the rows start as config.params)
             self.p[i] = vehicle.to_array()
-            self.p_changed[i] = True
         self.vehicle[i] = vehicle
         self.x[i, :12] = x0
         if isinstance(traj, SineSum):
@@ -126,7 +125,6 @@ class EnvBatch:
         else:
             self.coefs[i] = 0.0
             self.custom[i] = traj
-        self.coefs_changed[i] = True
         if self.is_custom[i] != (self.custom[i] is not None):
             self.is_custom[i] = self.custom[i] is not None
             self._custom_idx = list(np.nonzero(self.is_custom)[0])
@@ -140,7 +138,8 @@ class EnvBatch:
             self._custom_refs(i)
         reset_vehicle(i, self.x, self.mem, self.refs, self.coefs, self.is_custom, cfg.decimation, cfg.dt, self.gains,
                       self.cc, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs, self.step_idx,
-                      self.n_steps, self._episode_steps(scenario.duration), self.prev_action, self.acc, self.codes)
+                      self.n_steps, self._episode_steps(scenario.duration), self.prev_action, self.acc, self.codes,
+                      self.reload)
 
     def _episode_steps(self, duration: float) -> int:
         """Env steps of an episode of ``duration`` s (at least one; capped by max_steps)."""
@@ -171,7 +170,7 @@ class EnvBatch:
         for i in fast:
             self.scenarios[i] = None  # (drawn into the arrays; not built as an object)
         reset_sampled(np.array(fast, dtype=np.int64), generators(), tc.constants, tc.family_codes, tc.family_ranges,
-                      tc.cumulative_weights, n_steps, self.x, self.u_hover, self.coefs, self.coefs_changed, self.terms,
+                      tc.cumulative_weights, n_steps, self.x, self.u_hover, self.coefs, self.reload, self.terms,
                       self.step_idx, self.n_steps, self.prev_action, self.acc, self.codes, self._sample_scratch, self.mem,
                       self.refs, self.is_custom, cfg.decimation, cfg.dt, self.gains, self.cc, cfg.u_scale, self.obs_low,
                       self.obs_high, self.obs)
@@ -200,14 +199,15 @@ class EnvBatch:
         if bad:
             held = (self.x[bad_action].copy(), self.mem[bad_action].copy(), self.acc[bad_action].copy(),
                     self.prev_action[bad_action].copy())
-        self._kernel(self.x, self.mem, self.step_idx, self.n_steps, self.coefs, self.coefs_changed, self.is_custom,
-                        self.refs, self.p, self.p_changed, self.terms, self.gains, action, self.prev_action, cfg.mode,
+        self._kernel(self.x, self.mem, self.step_idx, self.n_steps, self.coefs, self.is_custom, self.refs, self.p,
+                        self.reload, self.terms, self.gains, action, self.prev_action, cfg.mode,
                         self.cc, cfg.dt, cfg.decimation, self.u_hover, cfg.u_scale, cfg.residual_scale, self.log_gain_range, self.limits, self.obs_low,
                         self.obs_high, self.weights, self.obs, self.reward, self.reward_terms, self.codes, self.trunc,
                         self.acc, self.scratch)
         terminated = self.codes != CODE_OK
         if bad:
             self.x[bad_action], self.mem[bad_action], self.acc[bad_action], self.prev_action[bad_action] = held
+            self.reload |= bad_action
             self.reward_terms[bad_action] = 0.0
             for i in np.nonzero(bad_action)[0]:
                 # the env does not move: every step from this one on is charged
