@@ -606,11 +606,11 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
         r_term = 0.0
         if code != CODE_OK:
             r_term = termination_penalty(n_steps[i] - step[i] - 1, dte, weights, limits)
-        reward_terms[i, 0] = r_pos
-        reward_terms[i, 1] = r_yaw
-        reward_terms[i, 2] = r_eff
-        reward_terms[i, 3] = r_smooth
-        reward_terms[i, 4] = r_term
+        reward_terms[0, i] = r_pos
+        reward_terms[1, i] = r_yaw
+        reward_terms[2, i] = r_eff
+        reward_terms[3, i] = r_smooth
+        reward_terms[4, i] = r_term
         reward[i] = r_pos + r_yaw + r_eff + r_smooth + r_term
         # episode metrics, at the dt resolution
         acc[i, 0] += sx * dt
@@ -630,6 +630,16 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
 def _tuple23(a):
     return (a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11], a[12], a[13], a[14], a[15],
             a[16], a[17], a[18], a[19], a[20], a[21], a[22])  # fmt: skip
+
+
+@jit
+def all_finite(a):
+    """Whether every entry of the 2-D array ``a`` is finite (no temporary arrays)."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not math.isfinite(a[i, j]):
+                return False
+    return True
 
 
 @jit
@@ -659,7 +669,7 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms
     otherwise evaluated here from the coefficients, and only ``refs[i, 0]`` (the start of the
     step) and ``refs[i, n_sub]`` (its end) are written.  ``base_gains`` (1, 6, 3); ``weights``
     = (position, yaw, effort, smoothness, termination).  Writes observations (N, OBS_SIZE),
-    rewards (N,) and their five terms (N, 5), termination codes (N,), the time-limit flags (N,)
+    rewards (N,) and their five terms (5, N), termination codes (N,), the time-limit flags (N,)
     (``step`` is advanced here), and accumulates the episode metrics in ``acc`` (N, 7) = ISE x,
     y, z, psi, IAE position, effort, min cos(tilt) (start it at 1).  A non-finite state is
     rolled back to the last finite one (so observations stay finite)."""
@@ -714,11 +724,12 @@ def _axis(n, c0, c1, a0, w0, p0, a1, w1, p1, a2, w2, p2, t):
 def sine_sum_row(coefs, i, step, j0, n_sub, dt, out):
     """References of vehicle i's SineSum trajectory (coefficients (N, 4, 11)) at substeps
     ``j0 .. n_sub`` of env step ``step`` (substep n_sub is the step's end): out[i, j] = values
-    then rates, at time (step n_sub + j) dt (the arithmetic of sine_sum_lane)."""
+    then rates, at time (step n_sub + j) dt (the arithmetic of start_substep_lane)."""
+    n = sine_count(coefs, i)
     for j in range(j0, n_sub + 1):
         t = (step * n_sub + j) * dt
         for a in range(4):
-            v, r = _axis(N_SINES, coefs[i, a, 0], coefs[i, a, 1], coefs[i, a, 2], coefs[i, a, 3], coefs[i, a, 4],
+            v, r = _axis(n, coefs[i, a, 0], coefs[i, a, 1], coefs[i, a, 2], coefs[i, a, 3], coefs[i, a, 4],
                          coefs[i, a, 5], coefs[i, a, 6], coefs[i, a, 7], coefs[i, a, 8], coefs[i, a, 9], coefs[i, a, 10],
                          t)
             out[i, j, a] = v

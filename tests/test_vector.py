@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 
 from quad_env import ParamRandomization, Scenario, TaskDistribution, get_scenario
-from quad_env.core import CODE_OK, sine_sum_row
+from quad_env.core import CODE_OK
+from quad_env.core import _axis as sine_sum_axis
 from quad_env.dynamics import PARALLEL_MIN
 from quad_env.envs.batch import EPISODE_METRICS, REWARD_TERMS
 from quad_env.envs.env import QuadFLCEnv
 from quad_env.envs.vector import QuadFLCVectorEnv
-from quad_env.trajectory import Setpoint, SineSum, reference_table
+from quad_env.trajectory import N_SINES, Setpoint, SineSum, reference_table
 
 #: one-second episodes, so that several autoresets happen within a few hundred steps
 SHORT_TASK = TaskDistribution(duration=1.0)
@@ -145,9 +146,11 @@ def test_one_block_of_different_trajectories_flies_each_env_as_alone():
             b.step(a[i : i + 1].copy())
             assert full.obs[i].tobytes() == b.obs[0].tobytes(), (i, k)
             assert full.reward[i] == b.reward[0] and full.codes[i] == b.codes[0] == CODE_OK, (i, k)
-        exact = np.zeros_like(full.refs)  # the three-sine env's references with all three sinusoids
-        sine_sum_row(full.coefs, 2, k, 0, full.cfg.decimation, full.cfg.dt, exact)
-        assert full.refs[2, -1].tobytes() == exact[2, -1].tobytes(), k
+        t_end = ((k + 1) * full.cfg.decimation) * full.cfg.dt  # (the core's arithmetic of time)
+        for i in range(3):  # every sinusoid evaluated, whether the env uses it or not
+            axes = [sine_sum_axis(N_SINES, *full.coefs[i, a], t_end) for a in range(4)]
+            exact = np.array([v for v, _ in axes] + [r for _, r in axes])
+            assert full.refs[i, -1].tobytes() == exact.tobytes(), (i, k)
         np.testing.assert_allclose(full.refs[2, -1], reference_table(three_sines, np.array((k + 1) * dt_env)), atol=1e-12)
         np.testing.assert_allclose(full.refs[3, -1], reference_table(WobblyUserTrajectory(), np.array((k + 1) * dt_env)),
                                    atol=1e-12)

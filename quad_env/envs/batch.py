@@ -59,13 +59,15 @@ class EnvBatch:
         # envs changed since the kernel last held them in its scratch (see env_step_kernel)
         self.reload = np.ones(n, dtype=np.bool_)
         self.custom: list[object | None] = [None] * n
+        # envs the compiled resets do not cover (a user trajectory, or a vehicle from reset options)
+        self.python_reset = np.zeros(n, dtype=np.bool_)
         self.refs = np.zeros((n, d + 1, 8))
         self.prev_action = np.zeros((n, config.action_size))
         self.obs = np.zeros((n, OBS_SIZE))
         self.codes = np.zeros(n, dtype=np.int64)
         self.trunc = np.zeros(n, dtype=np.bool_)
         self.acc = np.zeros((n, 7))  # ise x, y, z, psi; iae position; effort; min cos(tilt)
-        self.scenarios: list[Scenario | None] = [None] * n
+        self.scenarios = np.full(n, None, dtype=object)  # each env's Scenario (None: drawn by the compiled sampler)
         self.vehicle: list[QuadParams] = [config.params] * n
         self.cc = config.cascade.constants(config.dt)
         self._kernel = env_step_kernel if n >= PARALLEL_MIN else env_step_serial
@@ -80,7 +82,8 @@ class EnvBatch:
         w = config.reward_weights
         self.weights = np.array([w.position, w.yaw, w.effort, w.smoothness, w.termination])
         self.reward = np.zeros(n)
-        self.reward_terms = np.zeros((n, len(REWARD_TERMS)))
+        self.reward_terms = np.zeros((len(REWARD_TERMS), n))
+        self._no_reasons = np.full(n, "", dtype=object)
         self.scratch = block_scratch(n)
         # the compiled sampler of the task distribution (None: resets run the Python path)
         self.task_code = TaskCode.of(config.task) if config.param_randomization is None else None
@@ -128,6 +131,7 @@ class EnvBatch:
         if self.is_custom[i] != (self.custom[i] is not None):
             self.is_custom[i] = self.custom[i] is not None
             self._custom_idx = list(np.nonzero(self.is_custom)[0])
+        self.python_reset[i] = self.custom[i] is not None or vehicle is not cfg.params
         terms = disturbance.terms()
         self._grow_terms(len(terms))
         self.terms[i] = 0.0
@@ -160,16 +164,17 @@ class EnvBatch:
         The two paths draw the same tasks."""
         cfg = self.cfg
         tc = self.task_code
-        fast = [] if tc is None else [i for i in idx if self.custom[i] is None and self.vehicle[i] is cfg.params]
-        if len(fast) < len(idx):
-            for i in sorted(set(idx.tolist()) - set(fast)):
+        idx = np.asarray(idx, dtype=np.int64)
+        slow = self.python_reset[idx] if tc is not None else np.ones(len(idx), dtype=np.bool_)
+        if slow.any():
+            for i in np.sort(idx[slow]).tolist():
                 self.reset_env(i, rngs[i])
-        if not fast:
+            idx = idx[~slow]
+        if not len(idx):
             return
         n_steps = self._episode_steps(cfg.task.duration)
-        for i in fast:
-            self.scenarios[i] = None  # (drawn into the arrays; not built as an object)
-        reset_sampled(np.array(fast, dtype=np.int64), generators(), tc.constants, tc.family_codes, tc.family_ranges,
+        self.scenarios[idx] = None  # (drawn into the arrays; not built as an object)
+        reset_sampled(idx, generators(), tc.constants, tc.family_codes, tc.family_ranges,
                       tc.cumulative_weights, n_steps, self.x, self.u_hover, self.coefs, self.reload, self.terms,
                       self.step_idx, self.n_steps, self.prev_action, self.acc, self.codes, self._sample_scratch, self.mem,
                       self.refs, self.is_custom, cfg.decimation, cfg.dt, self.gains, self.cc, cfg.u_scale, self.obs_low,
@@ -187,11 +192,19 @@ class EnvBatch:
         times = (self.step_idx[i] * d + np.arange(d + 1)) * self.cfg.dt
         self.refs[i] = reference_table(self.custom[i], times)
 
+    def new_outputs(self) -> None:
+        """Give the next step new output arrays (observations, rewards, reward terms, time-limit
+        flags), so that the ones the last step returned stay the caller's."""
+        self.obs = np.empty_like(self.obs)
+        self.reward = np.empty_like(self.reward)
+        self.reward_terms = np.empty_like(self.reward_terms)
+        self.trunc = np.empty_like(self.trunc)
+
     def step(self, action: np.ndarray, bad_action: np.ndarray | None = None):
         """Advance all envs.  ``action`` (N, A) is finite, owned by the caller and clipped here in
-        place; ``bad_action`` marks
-        envs whose action was non-finite (they do not move and terminate).
-        Returns (reward, terminated, truncated, reward terms (N, 5) in REWARD_TERMS order)."""
+        place; ``bad_action`` marks envs whose action was non-finite (they do not move and
+        terminate).  Returns (reward, terminated, truncated, reward terms (5, N) in REWARD_TERMS
+        order); the batch writes these arrays again at the next step (see new_outputs)."""
         cfg = self.cfg
         if self._custom_idx:
             self._fill_custom_refs()
@@ -208,12 +221,12 @@ class EnvBatch:
         if bad:
             self.x[bad_action], self.mem[bad_action], self.acc[bad_action], self.prev_action[bad_action] = held
             self.reload |= bad_action
-            self.reward_terms[bad_action] = 0.0
+            self.reward_terms[:, bad_action] = 0.0
             for i in np.nonzero(bad_action)[0]:
                 # the env does not move: every step from this one on is charged
-                self.reward_terms[i, 4] = termination_penalty(self.n_steps[i] - self.step_idx[i], cfg.dt_env, self.weights,
+                self.reward_terms[4, i] = termination_penalty(self.n_steps[i] - self.step_idx[i], cfg.dt_env, self.weights,
                                                               self.limits)
-                self.reward[i] = self.reward_terms[i, 4]
+                self.reward[i] = self.reward_terms[4, i]
                 observe(self.x, i, self.refs, 0, self.mem, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
             terminated |= bad_action
             self.trunc[bad_action] = False
@@ -227,7 +240,9 @@ class EnvBatch:
 
     def termination_reasons(self, terminated: np.ndarray, bad_action: np.ndarray | None) -> np.ndarray:
         """``termination_reason`` of every env as an object array ("" where not terminated)."""
-        reasons = _REASONS[np.where(terminated, self.codes, CODE_OK)]
+        reasons = self._no_reasons.copy()
+        ended = np.nonzero(terminated)[0]
+        reasons[ended] = _REASONS[self.codes[ended]]
         if bad_action is not None:
             reasons[bad_action & terminated] = NONFINITE_ACTION_REASON
         return reasons

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from quad_env.core import OBS_SIZE
+from quad_env.core import OBS_SIZE, all_finite
 from quad_env.disturbance import Disturbance
 from quad_env.envs.batch import REWARD_TERMS, EnvBatch, observation_bounds
 from quad_env.envs.config import RENDER_MODES, EnvConfig, RewardWeights, make_config
@@ -207,7 +207,7 @@ class QuadFLCEnv(gym.Env):
         b = self._batch
         info: dict[str, Any] = {"t": int(b.step_idx[0]) * self.config.dt_env, "scenario": b.scenarios[0].name}
         if terms is not None:
-            info.update(zip(REWARD_TERMS, terms[0].tolist()))
+            info.update(zip(REWARD_TERMS, terms[:, 0].tolist()))
         return info
 
     # rendering -------------------------------------------------------------------------------------
@@ -252,7 +252,7 @@ def validate_actions(actions, config: EnvConfig, argument: str, num_envs: int | 
     clips to [-1, 1] in place, mask of non-finite rows or None)."""
     n_act = config.action_size
     try:
-        actions = np.array(actions, dtype=np.float64)  # a copy: the core clips it in place
+        actions = np.array(actions, dtype=np.float64, order="C")  # a copy: the core clips it in place
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{argument} must be an array of numbers, got {type(actions).__name__} {actions!r}") from exc
     expected = (n_act,) if num_envs is None else (num_envs, n_act)
@@ -261,7 +261,7 @@ def validate_actions(actions, config: EnvConfig, argument: str, num_envs: int | 
         raise ValueError(f"{argument} must have shape {expected} for control={config.control!r}, got {actions.shape}")
     actions = actions.reshape(-1, n_act)
     bad = None
-    if not np.isfinite(actions).all():
+    if not all_finite(actions):
         finite = np.isfinite(actions).all(axis=1)
         if config.nonfinite_action == "raise":
             rows = np.nonzero(~finite)[0].tolist()

@@ -61,51 +61,55 @@ class QuadFLCVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed must be an int, None or a list of {self.num_envs} seeds, got {len(seeds)} seeds")
+        self._batch.new_outputs()  # (the arrays returned last step stay the caller's)
         for i, s in enumerate(seeds):
             if s is not None or not self._has_reset:
                 self._rngs[i], _ = seeding.np_random(s)
                 self._generator_list = None
-            self._batch.reset_env(i, self._rngs[i], options)
+        if options is None:  # (in one compiled call where the task allows: the same draws)
+            self._batch.reset_envs(np.arange(self.num_envs), self._rngs, self._generators)
+        else:
+            for i in range(self.num_envs):
+                self._batch.reset_env(i, self._rngs[i], options)
         self._autoreset[:] = False
         self._has_reset = True
-        return self._batch.obs.copy(), self._base_info()
+        return self._batch.obs, self._base_info()
 
     def step(self, actions):
         if not self._has_reset:
             raise RuntimeError("QuadFLCVectorEnv.step() called before reset()")
         b = self._batch
         a, bad = validate_actions(actions, self.config, "actions", self.num_envs)
-        resetting = self._autoreset.copy()
-        if resetting.any():
+        resetting = np.nonzero(self._autoreset)[0]
+        if len(resetting):
             a[resetting] = 0.0
             if bad is not None:
-                bad &= ~resetting
+                bad[resetting] = False
+        b.new_outputs()  # (the arrays returned last step stay the caller's)
         reward, terminated, truncated, terms = b.step(a, bad)
-        reward, truncated = reward.copy(), truncated.copy()  # the batch reuses its output arrays
         info = self._base_info(terms)
-        done = terminated | truncated
-        if resetting.any():
+        if len(resetting):
             # next-step autoreset: these envs ended last step; restart them instead
-            b.reset_envs(np.nonzero(resetting)[0], self._rngs, self._generators)
+            b.reset_envs(resetting, self._rngs, self._generators)
             reward[resetting] = 0.0
             terminated[resetting] = False
             truncated[resetting] = False
-            done[resetting] = False
-            for k in REWARD_TERMS:
-                info[k][resetting] = 0.0
+            terms[:, resetting] = 0.0
             info["t"][resetting] = 0.0
+        done = terminated | truncated
         ended = np.nonzero(done)[0]
         if len(ended):
             info["termination_reason"] = b.termination_reasons(terminated, bad)
             info["_termination_reason"] = terminated.copy()
             metrics = b.episode_metrics(ended)
-            for k, v in metrics.items():
-                full = np.zeros(self.num_envs)
-                full[ended] = v
-                info[k] = full
-                info[f"_{k}"] = done.copy()
+            table = np.zeros((len(metrics), self.num_envs))  # one row per metric, zero where no episode ended
+            table[:, ended] = list(metrics.values())
+            mask = done.copy()  # (one mask for all metric keys)
+            for j, k in enumerate(metrics):
+                info[k] = table[j]
+                info[f"_{k}"] = mask
         self._autoreset = done
-        return b.obs.copy(), reward, terminated, truncated, info
+        return b.obs, reward, terminated, truncated, info
 
     def _generators(self):
         """The envs' generators as a numba typed list (for the compiled resets), built once per seeding."""
@@ -115,14 +119,12 @@ class QuadFLCVectorEnv(VectorEnv):
             self._generator_list = List(self._rngs)
         return self._generator_list
 
-    def _base_info(self, terms: dict | None = None) -> dict[str, Any]:
-        info: dict[str, Any] = {"t": self._batch.step_idx * self.config.dt_env}
-        info["_t"] = np.ones(self.num_envs, dtype=bool)
-        if terms is not None:
-            everywhere = np.ones(self.num_envs, dtype=bool)
-            columns = terms.T.copy()  # (one copy; each term a contiguous row of it)
+    def _base_info(self, terms: np.ndarray | None = None) -> dict[str, Any]:
+        everywhere = np.ones(self.num_envs, dtype=bool)
+        info: dict[str, Any] = {"t": self._batch.step_idx * self.config.dt_env, "_t": everywhere}
+        if terms is not None:  # (rows of the batch's reward terms, new at every step)
             for j, k in enumerate(REWARD_TERMS):
-                info[k] = columns[j]
+                info[k] = terms[j]
                 info[f"_{k}"] = everywhere
         return info
 
