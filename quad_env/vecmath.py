@@ -93,13 +93,16 @@ POW2.setflags(write=False)
 
 @jit
 def exp(x):
-    """e**x for x in [-700, 700]: x = n ln 2 + r with |r| <= ln(2)/2, e**r from its Taylor
-    series to r**13 (truncation below 1e-17), times 2**n from a table."""
-    x = min(max(x, -700.0), 700.0)
+    """e**x for x in [-700, 700] (clamped to it outside): x = n ln 2 + r with |r| <= ln(2)/2, e**r from its Taylor
+    series to r**13 (truncation below 1e-17), times 2**n from a table.  NaN gives NaN (and
+    never a table index out of range)."""
+    nan = x != x
+    x = 0.0 if nan else min(max(x, -700.0), 700.0)
     n = math.floor(x * _LOG2E + 0.5)
     r = x - n * _LN2_HI
     r = r - n * _LN2_LO
     p = 1.0 + r * (1.0 + r * (1.0 / 2.0 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (
         1.0 / 720.0 + r * (1.0 / 5040.0 + r * (1.0 / 40320.0 + r * (1.0 / 362880.0 + r * (
             1.0 / 3628800.0 + r * (1.0 / 39916800.0 + r * (1.0 / 479001600.0 + r * (1.0 / 6227020800.0)))))))))))))
-    return p * POW2[np.int64(n) + 1022]
+    y = p * POW2[np.int64(n) + 1022]
+    return math.nan if nan else y

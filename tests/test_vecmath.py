@@ -66,3 +66,12 @@ def test_sin_squared_plus_cos_squared_is_one(x):
     s, c = vecmath.sincos(x)
     assert abs(s * s + c * c - 1.0) <= 4.5e-16
     assert abs(s) <= 1.0 and abs(c) <= 1.0
+
+
+def test_exp_outside_its_range_clamps_and_nan_gives_nan():
+    # a NaN must not turn into a table index (the core runs without bounds checks): a copy
+    # compiled with them raises IndexError if it does
+    checked = nb.njit(boundscheck=True)(vecmath.exp.py_func)
+    assert np.isnan(checked(np.nan)) and np.isnan(vecmath.exp(np.nan))
+    assert vecmath.exp(-np.inf) == vecmath.exp(-700.0) > 0.0
+    assert vecmath.exp(np.inf) == vecmath.exp(700.0) < np.inf
