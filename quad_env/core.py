@@ -634,12 +634,13 @@ def _tuple23(a):
 
 @jit
 def all_finite(a):
-    """Whether every entry of the 2-D array ``a`` is finite (no temporary arrays)."""
-    for i in range(a.shape[0]):
-        for j in range(a.shape[1]):
-            if not math.isfinite(a[i, j]):
-                return False
-    return True
+    """Whether every entry of the C-contiguous 2-D array ``a`` is finite (no temporary arrays; a
+    comparison per entry, which vectorises, rather than an early exit)."""
+    flat = a.reshape(-1)
+    ok = True
+    for q in range(flat.size):
+        ok &= abs(flat[q]) <= 1.7976931348623157e308  # (False for inf and NaN)
+    return ok
 
 
 @jit
