@@ -213,12 +213,6 @@ def trig_lane(s, k):
 
 
 @jit
-def trig_block(s, nl):
-    for k in range(nl):
-        trig_lane(s, k)
-
-
-@jit
 def prepare_lane(mode, s, k, g0, log_gain_range, residual_scale):
     """What lane k's action (R_ACT) gives in the env's ``gains`` and ``residual`` modes: the
     scaled output gains, or the output corrections (``g0``: the base gains as 18 numbers, see
