@@ -507,9 +507,9 @@ def rollout_kernel(x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, 
 
 
 @jit
-def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, g0, action, prev_action,
-               mode, cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, obs_lo,
-               obs_hi, weights, obs, reward, reward_terms, codes, trunc, acc, scratch):
+def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, g0, action, prev_action, mode, cc, dt,
+               n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, obs_lo, obs_hi, weights,
+               obs, reward, reward_terms, codes, trunc, acc, scratch):
     s = scratch[b]
     lo = b * BLOCK
     nl = min(BLOCK, x.shape[0] - lo)
@@ -674,9 +674,9 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms
     g0 = gain_tuple(base_gains, 0, _ONES6)
     olo, ohi = _tuple23(obs_low), _tuple23(obs_high)
     for b in nb.prange(scratch.shape[0]):
-        _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, g0, action, prev_action,
-                   mode, c, dt, n_sub, uh, us, residual_scale, log_gain_range, limits, obs_low, obs_high, olo, ohi,
-                   weights, obs, reward, reward_terms, codes, trunc, acc, scratch)
+        _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, g0, action, prev_action, mode, c, dt,
+                   n_sub, uh, us, residual_scale, log_gain_range, limits, obs_low, obs_high, olo, ohi, weights, obs, reward,
+                   reward_terms, codes, trunc, acc, scratch)
 
 
 def _serial_twin(kernel, name: str):
