@@ -231,14 +231,6 @@ def load_applied(x, i):
 
 
 @jit
-def store_state(x, i, xs, us):
-    for j in range(12):
-        x[i, j] = xs[j]
-    for j in range(4):
-        x[i, 12 + j] = us[j]
-
-
-@jit
 def _rk4_one(i, x, u, t, h, p, terms, lag, out):
     xs = load_state(x, i)
     uc = (u[i, 0], u[i, 1], u[i, 2], u[i, 3])
