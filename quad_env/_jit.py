@@ -14,6 +14,39 @@ import numba as nb
 INLINE_THRESHOLD = 20000
 llvm.set_option("", f"-inline-threshold={INLINE_THRESHOLD}")
 
+
+def _full_width_features() -> str | None:
+    """The host's CPU features with LLVM's ``prefer-256-bit`` tuning turned off, on x86 CPUs
+    with AVX-512 (None elsewhere).  LLVM tunes its Intel AVX-512 targets to vectorise with
+    256-bit registers (4 doubles); the core's loops over a block of vehicles are pure
+    arithmetic on rows of doubles, and with 512-bit registers (8 doubles) an env-step costs
+    about 7 % less CPU (see README "Speed").  The results are the same bits: the core uses no
+    fused multiply-adds and no reductions across lanes."""
+    features = llvm.get_host_cpu_features().flatten()
+    if "+avx512f" not in features.split(","):
+        return None
+    return features + ",-prefer-256-bit"
+
+
+def _use_full_vector_width() -> None:
+    """Compile with :func:`_full_width_features`, unless the user set ``NUMBA_CPU_FEATURES``
+    (or ``NUMBA_CPU_NAME``) or numba's CPU target already exists in this process (numba fixes
+    its features when the target is created, at the first ``njit`` decoration; the core then
+    compiles with whatever numba was set to, which changes its speed, not its results).  Like
+    the inline threshold this holds for everything numba compiles in the process afterwards;
+    numba keys its on-disk cache by the CPU features, so cached code is never mixed up."""
+    from numba.core import config
+    from numba.core.registry import cpu_target
+
+    if config.CPU_FEATURES is not None or config.CPU_NAME is not None:
+        return
+    if "_toplevel_target_context" in vars(cpu_target):
+        return
+    config.CPU_FEATURES = _full_width_features()
+
+
+_use_full_vector_width()
+
 #: fastmath flags: only "no signed zeros".  No fused multiply-adds ("contract") and no
 #: reciprocals ("arcp"): with them LLVM rounds a function differently depending on where it is
 #: inlined and on whether a vehicle falls in the SIMD body of a loop or in its scalar remainder,

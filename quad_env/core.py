@@ -34,7 +34,7 @@ from quad_env.cascade import (
     load_cc,
     wrap_angle,
 )
-from quad_env.dynamics import angle_trig, disturbance_stages, jit, lag_factors, load_state, parallel_jit, rk4_lag_step
+from quad_env.dynamics import angle_trig, disturbance_at, jit, lag_factors, load_state, parallel_jit, rk4_lag_step
 from quad_env.params import QuadParams
 from quad_env.trajectory import AXIS_COEFFS, N_SINES
 from quad_env.vecmath import exp, sincos
@@ -78,18 +78,19 @@ R_UD = 77  # 4 rows: the held command (direct mode)
 R_REF1 = 81  # 8 rows: the reference at the substep's end (values, then rates)
 R_COEF = 89  # 44 rows: the SineSum coefficients of the vehicle's trajectory (4 axes x 11)
 R_NSIN = 133  # 1 row: how many of those sinusoids are in use (see sine_count)
+R_DN = 134  # 6 rows: the disturbance at the end of the lane's last substep (the start of its next)
 #: Rows of one env step or substep:
-R_SUM = 134  # 8 rows: the sums of substep_lane
-R_UC = 142  # 4 rows: the last commanded U
-R_ACT = 146  # 6 rows: the env's action
-R_N0 = 152  # 1 row: the index of the env step's first substep
-R_FIRST = 153  # 1 row: 1.0 on the episode's first substep (the desired-angle rates are zero)
-R_REF = 154  # 8 rows: the reference at the substep's start
-R_D = 162  # 18 rows: the disturbance at the three RK4 stage times
+R_SUM = 140  # 8 rows: the sums of substep_lane
+R_UC = 148  # 4 rows: the last commanded U
+R_ACT = 152  # 6 rows: the env's action
+R_N0 = 158  # 1 row: the index of the env step's first substep
+R_FIRST = 159  # 1 row: 1.0 on the episode's first substep (the desired-angle rates are zero)
+R_REF = 160  # 8 rows: the reference at the substep's start
+R_D = 168  # 12 rows: the disturbance at the first two RK4 stage times (the third's is R_DN)
 ROWS = 180
-#: 23 rows: the observation, written after the env step's last substep over the substep's input
-#: rows (R_REF, R_D), which the next substep rewrites before reading them
-R_OBS = R_REF
+#: 23 rows: the observation, written after the env step's last substep over rows that only the
+#: substeps read (R_ACT to R_D), which the next env step rewrites before reading them
+R_OBS = R_ACT
 N_SUMS = 8
 
 
@@ -183,7 +184,7 @@ def substep_lane(law, s, k, dt, cc, u_hover, u_scale, cap2):
     e1 = (uc[1] - u_hover[1]) / u_scale[1]
     e2 = (uc[2] - u_hover[2]) / u_scale[2]
     e3 = (uc[3] - u_hover[3]) / u_scale[3]
-    d = (_r6(s, R_D, k), _r6(s, R_D + 6, k), _r6(s, R_D + 12, k))
+    d = (_r6(s, R_D, k), _r6(s, R_D + 6, k), _r6(s, R_DN, k))
     lag = (s[_at(R_LAG, k)], s[_at(R_LAG + 1, k)], s[_at(R_LAG + 2, k)])
     xn, trn, un = rk4_lag_step(xs, tr, ua, uc, dt, p, lag, d)
     _w6(s, R_X, k, xn[:6])
@@ -330,13 +331,22 @@ def set_lane_refs(s, k, refs, i, j):
 
 
 @jit
-def set_lane_disturbance(s, k, terms, i, t, dt, first):
-    """Lane k's other inputs of one substep from t: vehicle i's disturbance at the RK4 stage
-    times, the first-substep flag."""
-    d = disturbance_stages(terms, i, t, dt)
-    for a in range(3):
-        for c in range(6):
-            s[_at(R_D + 6 * a + c, k)] = d[a][c]
+def start_lane_disturbance(s, k, terms, i, t):
+    """Lane k's R_DN: vehicle i's disturbance at time t, where its next substep starts (after a
+    load; from then on each substep leaves there the disturbance at its end)."""
+    _w6(s, R_DN, k, disturbance_at(terms, i, t))
+
+
+@jit
+def set_lane_disturbance(s, k, terms, i, n, dt, first):
+    """Lane k's other inputs of substep n (from time n dt): vehicle i's disturbance at the three
+    RK4 stage times, n dt (what the last substep left in R_DN), n dt + dt / 2 and (n + 1) dt (into
+    R_DN, for the next substep), and the first-substep flag.  Each stage time is computed from
+    the substep index, so the end of one substep is the start of the next to the bit and the
+    disturbance is evaluated twice per substep, not three times."""
+    _w6(s, R_D, k, _r6(s, R_DN, k))
+    _w6(s, R_D + 6, k, disturbance_at(terms, i, n * dt + 0.5 * dt))
+    _w6(s, R_DN, k, disturbance_at(terms, i, (n + 1) * dt))
     s[_at(R_FIRST, k)] = 1.0 if first else 0.0
 
 
@@ -459,11 +469,12 @@ def _rollout_block(b, x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limit
         start_sums(s, k)
         load_lane_params(s, k, p, i, dt)
         set_lane_gains(s, k, law_gains(law, gains, i, _ONES6), _ZEROS6)
+        start_lane_disturbance(s, k, terms, i, 0.0)
     cap2 = limits[1] * limits[1]
     for step in range(n_steps):
         for k in range(nl):
             set_lane_refs(s, k, refs, lo + k, step)
-            set_lane_disturbance(s, k, terms, lo + k, step * dt, dt, step == 0)
+            set_lane_disturbance(s, k, terms, lo + k, step, dt, step == 0)
         substep_block(law, s, nl, dt, cc, u_hover, u_scale, cap2)
         for k in range(nl):
             i = lo + k
@@ -535,6 +546,7 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
             set_lane_gains(s, k, g0, _ZEROS6)  # (prepare_block writes the part the action sets)
             for c in range(8):
                 s[_at(R_REF1 + c, k)] = refs[i, 0, c]
+            start_lane_disturbance(s, k, terms, i, (step[i] * n_sub) * dt)
             reload[i] = False
         n_sin = max(n_sin, np.int64(s[_at(R_NSIN, k)]))
         start_sums(s, k)
@@ -564,7 +576,7 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
                     set_lane_refs(s, k, refs, lo + k, j)
         for k in range(nl):
             i = lo + k
-            set_lane_disturbance(s, k, terms, i, (step[i] * n_sub + j) * dt, dt, step[i] == 0 and j == 0)
+            set_lane_disturbance(s, k, terms, i, step[i] * n_sub + j, dt, step[i] == 0 and j == 0)
         substep_block(law, s, nl, dt, cc, u_hover, u_scale, lim2)
     observe_block(s, nl, u_hover, u_scale, obs_lo, obs_hi)
     for k in range(nl):
@@ -654,7 +666,8 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms
     vehicle's lane in it holds the vehicle (state, memory, parameters, trajectory coefficients,
     current reference) between steps, and is loaded again from the arrays below only where
     ``reload[i]`` is set (then cleared).  Whoever changes row i of ``x``, ``mem``, ``p``,
-    ``coefs`` or ``refs[i, 0]`` outside this kernel sets ``reload[i]`` (``reset_vehicle`` does).
+    ``coefs``, ``terms`` or ``refs[i, 0]`` outside this kernel sets ``reload[i]``
+    (``reset_vehicle`` does).
     The kernel writes ``x`` and ``mem`` back after every step.
 
     ``step`` (N,) is each env's env-step index and ``n_steps`` its episode length; ``p`` (N, 20)
