@@ -650,6 +650,27 @@ def all_finite(a):
 
 
 @jit
+def episode_table(acc, step, dt_env, idx, out):
+    """The episode metrics of envs ``idx`` (EnvBatch's EPISODE_METRICS, in that order) from their
+    sums ``acc`` (see env_step_kernel) and env-step counts, into columns ``idx`` of ``out``
+    (10, N): ISE x, y, z, psi and position, IAE position, RMS position error, effort, the
+    largest tilt (deg), the duration (s)."""
+    for i in idx:
+        duration = step[i] * dt_env
+        ise = acc[i, 0] + acc[i, 1] + acc[i, 2]
+        out[0, i] = acc[i, 0]
+        out[1, i] = acc[i, 1]
+        out[2, i] = acc[i, 2]
+        out[3, i] = acc[i, 3]
+        out[4, i] = ise
+        out[5, i] = acc[i, 4]
+        out[6, i] = math.sqrt(ise / max(duration, 1e-12))
+        out[7, i] = acc[i, 5]
+        out[8, i] = math.acos(min(max(acc[i, 6], -1.0), 1.0)) * (180.0 / math.pi)
+        out[9, i] = duration
+
+
+@jit
 def termination_penalty(remaining_steps, dte, weights, limits):
     """The termination term of the reward: the position term at the limit for every remaining
     second of the episode, times ``weights[4]``."""

@@ -21,6 +21,7 @@ from quad_env.core import (
     block_scratch,
     env_step_kernel,
     env_step_serial,
+    episode_table,
     observe,
     reset_vehicle,
     termination_penalty,
@@ -247,15 +248,18 @@ class EnvBatch:
             reasons[bad_action & terminated] = NONFINITE_ACTION_REASON
         return reasons
 
+    def metrics_table(self, idx: np.ndarray) -> np.ndarray:
+        """The episode metrics (EPISODE_METRICS order) of envs ``idx`` as a (10, N) table, zeros in
+        the other columns: ISE per axis and yaw, ISE and IAE of the position, RMS position error,
+        effort, largest tilt (deg), duration (s); the sums at the dt resolution."""
+        table = np.zeros((len(EPISODE_METRICS), self.n))
+        episode_table(self.acc, self.step_idx, self.cfg.dt_env, np.asarray(idx, dtype=np.int64), table)
+        return table
+
     def episode_metrics(self, idx: np.ndarray) -> dict[str, np.ndarray]:
-        a = self.acc[idx]
-        duration = self.step_idx[idx] * self.cfg.dt_env
-        ise_pos = a[:, 0] + a[:, 1] + a[:, 2]
-        return {
-            "ise_x": a[:, 0], "ise_y": a[:, 1], "ise_z": a[:, 2], "ise_psi": a[:, 3], "ise_position": ise_pos,
-            "iae_position": a[:, 4], "rmse_position": np.sqrt(ise_pos / np.maximum(duration, 1e-12)),
-            "effort": a[:, 5], "max_tilt_deg": np.degrees(np.arccos(np.clip(a[:, 6], -1.0, 1.0))), "duration": duration,
-        }  # fmt: skip
+        """metrics_table of envs ``idx`` as a dict of arrays over idx."""
+        table = self.metrics_table(idx)[:, idx]
+        return dict(zip(EPISODE_METRICS, table))
 
 
 def observation_bounds() -> tuple[np.ndarray, np.ndarray]:

@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from quad_env._validation import check_number
-from quad_env.envs.batch import REWARD_TERMS, EnvBatch
+from quad_env.envs.batch import EPISODE_METRICS, REWARD_TERMS, EnvBatch
 from quad_env.envs.env import QuadFLCEnv, validate_actions
 
 
@@ -101,11 +101,9 @@ class QuadFLCVectorEnv(VectorEnv):
         if len(ended):
             info["termination_reason"] = b.termination_reasons(terminated, bad)
             info["_termination_reason"] = terminated.copy()
-            metrics = b.episode_metrics(ended)
-            table = np.zeros((len(metrics), self.num_envs))  # one row per metric, zero where no episode ended
-            table[:, ended] = list(metrics.values())
+            table = b.metrics_table(ended)  # one row per metric, zero where no episode ended
             mask = done.copy()  # (one mask for all metric keys)
-            for j, k in enumerate(metrics):
+            for j, k in enumerate(EPISODE_METRICS):
                 info[k] = table[j]
                 info[f"_{k}"] = mask
         self._autoreset = done
