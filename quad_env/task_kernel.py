@@ -220,13 +220,22 @@ def sample_task(g, tc, code, ranges, cum, i, x0, coefs, terms, scratch):
                 terms[i, count, 5 + k] = amp
 
 
-@exact_jit
-def reset_sampled(idx, gens, tc, code, ranges, cum, n_steps_task, x, u_hover, coefs, reload, terms, step, n_steps,
-                  prev_action, acc, codes, scratch, mem, refs, custom, n_sub, dt, gains, cc, u_scale, obs_low, obs_high,
-                  obs):
-    """Reset envs ``idx``, each with a task drawn from its generator ``gens[i]``: what
-    ``EnvBatch.reset_env`` does for a TaskDistribution (see there), compiled."""
-    for i in idx:
-        sample_task(gens[i], tc, code, ranges, cum, i, x, coefs, terms, scratch)
+def _reset_sampled(idx, gens, tc, code, ranges, cum, n_steps_task, x, u_hover, coefs, reload, terms, step, n_steps,
+                   prev_action, acc, codes, scratch, mem, refs, custom, n_sub, dt, gains, cc, u_scale, obs_low, obs_high,
+                   obs):
+    """Reset envs ``idx`` (distinct), each with a task drawn from its generator ``gens[i]``: what
+    ``EnvBatch.reset_env`` does for a TaskDistribution (see there), compiled.  Each env touches
+    only its own rows (``scratch`` has one row of at least 9 numbers per env), so the envs are
+    independent: ``reset_sampled_parallel`` runs them on numba's threads."""
+    for q in nb.prange(len(idx)):
+        i = idx[q]
+        sample_task(gens[i], tc, code, ranges, cum, i, x, coefs, terms, scratch[i])
         reset_vehicle(i, x, mem, refs, coefs, custom, n_sub, dt, gains, cc, u_hover, u_scale, obs_low, obs_high, obs,
                       step, n_steps, n_steps_task, prev_action, acc, codes, reload)
+
+
+reset_sampled = exact_jit(_reset_sampled)
+reset_sampled_parallel = nb.njit(cache=True, error_model="numpy", parallel=True)(_reset_sampled)
+#: from this many envs on, EnvBatch.reset_envs uses reset_sampled_parallel (a few microseconds
+#: of thread wake-up, against about 2 us per env reset)
+PARALLEL_RESETS = 16

@@ -17,6 +17,7 @@ from quad_env.dynamics import PARALLEL_MIN
 from quad_env.envs.batch import EPISODE_METRICS, REWARD_TERMS
 from quad_env.envs.env import QuadFLCEnv
 from quad_env.envs.vector import QuadFLCVectorEnv
+from quad_env.task_kernel import PARALLEL_RESETS
 from quad_env.trajectory import N_SINES, Setpoint, SineSum, reference_table
 
 #: one-second episodes, so that several autoresets happen within a few hundred steps
@@ -95,6 +96,17 @@ def test_parallel_kernel_equals_single_envs_in_lockstep():
     kwargs = dict(scenario=TaskDistribution(duration=0.5), control="gains", param_randomization=ParamRandomization())
     counts = lockstep(n, 80, seed=100, kwargs=kwargs, check=[*range(0, n, 15), n - 1])
     assert counts["terminated"] >= 1 and counts["truncated"] >= 1 and counts["autoresets"] >= 2
+
+
+def test_parallel_compiled_resets_equal_single_envs_in_lockstep():
+    # from PARALLEL_RESETS envs on, the compiled resets run on numba's threads: reset(seed) of all
+    # envs, and the autoreset waves (the episodes are equally long, so they end together)
+    n = PARALLEL_MIN
+    assert n >= 2 * PARALLEL_RESETS
+    kwargs = dict(scenario=TaskDistribution(duration=0.3), control="gains")
+    assert QuadFLCVectorEnv(num_envs=2, **kwargs)._batch.task_code is not None
+    counts = lockstep(n, 70, seed=21, kwargs=kwargs, check=[*range(0, n, 9), n - 1])
+    assert counts["truncated"] >= 2 * len(range(0, n, 9)) and counts["autoresets"] >= 2 * len(range(0, n, 9))
 
 
 def test_list_of_seeds_seeds_each_env():

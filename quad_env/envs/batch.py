@@ -31,7 +31,7 @@ from quad_env.dynamics import LAG_STATE_SIZE, PARALLEL_MIN
 from quad_env.envs.config import EnvConfig
 from quad_env.params import QuadParams, resolve_params
 from quad_env.scenarios import Scenario, get_scenario
-from quad_env.task_kernel import TaskCode, reset_sampled
+from quad_env.task_kernel import PARALLEL_RESETS, TaskCode, reset_sampled, reset_sampled_parallel
 from quad_env.trajectory import AXIS_COEFFS, SineSum, check_trajectory, reference_table
 
 NONFINITE_ACTION_REASON = "non_finite_action"
@@ -90,7 +90,7 @@ class EnvBatch:
         self.task_code = TaskCode.of(config.task) if config.param_randomization is None else None
         if self.task_code is not None:
             self._grow_terms(self.task_code.max_terms)
-        self._sample_scratch = np.zeros(9)
+        self._sample_scratch = np.zeros((n, 9))  # (a row per env: the parallel resets)
 
     # reset -------------------------------------------------------------------------------------
     def reset_env(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
@@ -175,11 +175,11 @@ class EnvBatch:
             return
         n_steps = self._episode_steps(cfg.task.duration)
         self.scenarios[idx] = None  # (drawn into the arrays; not built as an object)
-        reset_sampled(idx, generators(), tc.constants, tc.family_codes, tc.family_ranges,
-                      tc.cumulative_weights, n_steps, self.x, self.u_hover, self.coefs, self.reload, self.terms,
-                      self.step_idx, self.n_steps, self.prev_action, self.acc, self.codes, self._sample_scratch, self.mem,
-                      self.refs, self.is_custom, cfg.decimation, cfg.dt, self.gains, self.cc, cfg.u_scale, self.obs_low,
-                      self.obs_high, self.obs)
+        kernel = reset_sampled_parallel if len(idx) >= PARALLEL_RESETS else reset_sampled
+        kernel(idx, generators(), tc.constants, tc.family_codes, tc.family_ranges, tc.cumulative_weights, n_steps, self.x,
+               self.u_hover, self.coefs, self.reload, self.terms, self.step_idx, self.n_steps, self.prev_action, self.acc,
+               self.codes, self._sample_scratch, self.mem, self.refs, self.is_custom, cfg.decimation, cfg.dt, self.gains,
+               self.cc, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
 
     # step --------------------------------------------------------------------------------------
     def _fill_custom_refs(self) -> None:
