@@ -520,7 +520,7 @@ def rollout_kernel(x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, 
 @jit
 def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, g0, action, prev_action, mode, cc, dt,
                n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, obs_lo, obs_hi, weights,
-               obs, reward, reward_terms, codes, trunc, acc, scratch):
+               obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch):
     s = scratch[b]
     lo = b * BLOCK
     nl = min(BLOCK, x.shape[0] - lo)
@@ -629,7 +629,9 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
         for j in range(n_act):
             prev_action[i, j] = action[i, j]
         step[i] += 1
+        term[i] = code != CODE_OK
         trunc[i] = code == CODE_OK and step[i] >= n_steps[i]
+        t_out[i] = step[i] * dte
 
 
 @jit
@@ -680,7 +682,7 @@ def termination_penalty(remaining_steps, dte, weights, limits):
 @parallel_jit
 def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
                     cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                    obs, reward, reward_terms, codes, trunc, acc, scratch):
+                    obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch):
     """One env step of N envs (the vector env and the single env, N = 1).
 
     ``scratch`` is ``block_scratch(N)``, kept by the caller from one step to the next: each
@@ -698,8 +700,8 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms
     otherwise evaluated here from the coefficients, and only ``refs[i, 0]`` (the start of the
     step) and ``refs[i, n_sub]`` (its end) are written.  ``base_gains`` (1, 6, 3); ``weights``
     = (position, yaw, effort, smoothness, termination).  Writes observations (N, OBS_SIZE),
-    rewards (N,) and their five terms (5, N), termination codes (N,), the time-limit flags (N,)
-    (``step`` is advanced here), and accumulates the episode metrics in ``acc`` (N, 7) = ISE x,
+    rewards (N,) and their five terms (5, N), termination codes (N,) and flags (N,), the
+    time-limit flags (N,), the env time after the step (N,) (``step`` is advanced here), and accumulates the episode metrics in ``acc`` (N, 7) = ISE x,
     y, z, psi, IAE position, effort, min cos(tilt) (start it at 1).  A non-finite state is
     rolled back to the last finite one (so observations stay finite)."""
     c = load_cc(cc)
@@ -710,7 +712,7 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms
     for b in nb.prange(scratch.shape[0]):
         _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, g0, action, prev_action, mode, c, dt,
                    n_sub, uh, us, residual_scale, log_gain_range, limits, obs_low, obs_high, olo, ohi, weights, obs, reward,
-                   reward_terms, codes, trunc, acc, scratch)
+                   reward_terms, codes, term, trunc, t_out, acc, scratch)
 
 
 def _serial_twin(kernel, name: str):

@@ -16,7 +16,6 @@ import numpy as np
 from quad_env.cascade import MEM_SIZE
 from quad_env.core import (
     CODE_NAMES,
-    CODE_OK,
     OBS_SIZE,
     block_scratch,
     env_step_kernel,
@@ -67,6 +66,8 @@ class EnvBatch:
         self.obs = np.zeros((n, OBS_SIZE))
         self.codes = np.zeros(n, dtype=np.int64)
         self.trunc = np.zeros(n, dtype=np.bool_)
+        self.term = np.zeros(n, dtype=np.bool_)
+        self.t = np.zeros(n)  # the env time after the last step (s)
         self.acc = np.zeros((n, 7))  # ise x, y, z, psi; iae position; effort; min cos(tilt)
         self.scenarios = np.full(n, None, dtype=object)  # each env's Scenario (None: drawn by the compiled sampler)
         self.vehicle: list[QuadParams] = [config.params] * n
@@ -194,12 +195,14 @@ class EnvBatch:
         self.refs[i] = reference_table(self.custom[i], times)
 
     def new_outputs(self) -> None:
-        """Give the next step new output arrays (observations, rewards, reward terms, time-limit
-        flags), so that the ones the last step returned stay the caller's."""
+        """Give the next step new output arrays (observations, rewards, reward terms, termination
+        and time-limit flags, env times), so that the ones the last step returned stay the caller's."""
         self.obs = np.empty_like(self.obs)
         self.reward = np.empty_like(self.reward)
         self.reward_terms = np.empty_like(self.reward_terms)
         self.trunc = np.empty_like(self.trunc)
+        self.term = np.empty_like(self.term)
+        self.t = np.empty_like(self.t)
 
     def step(self, action: np.ndarray, bad_action: np.ndarray | None = None):
         """Advance all envs.  ``action`` (N, A) is finite, owned by the caller and clipped here in
@@ -213,12 +216,12 @@ class EnvBatch:
         if bad:
             held = (self.x[bad_action].copy(), self.mem[bad_action].copy(), self.acc[bad_action].copy(),
                     self.prev_action[bad_action].copy())
-        self._kernel(self.x, self.mem, self.step_idx, self.n_steps, self.coefs, self.is_custom, self.refs, self.p,
-                        self.reload, self.terms, self.gains, action, self.prev_action, cfg.mode,
-                        self.cc, cfg.dt, cfg.decimation, self.u_hover, cfg.u_scale, cfg.residual_scale, self.log_gain_range, self.limits, self.obs_low,
-                        self.obs_high, self.weights, self.obs, self.reward, self.reward_terms, self.codes, self.trunc,
-                        self.acc, self.scratch)
-        terminated = self.codes != CODE_OK
+        self._kernel(self.x, self.mem, self.step_idx, self.n_steps, self.coefs, self.is_custom, self.refs, self.p, self.reload,
+                     self.terms, self.gains, action, self.prev_action, cfg.mode, self.cc, cfg.dt, cfg.decimation, self.u_hover,
+                     cfg.u_scale, cfg.residual_scale, self.log_gain_range, self.limits, self.obs_low, self.obs_high,
+                     self.weights, self.obs, self.reward, self.reward_terms, self.codes, self.term, self.trunc, self.t,
+                     self.acc, self.scratch)
+        terminated = self.term
         if bad:
             self.x[bad_action], self.mem[bad_action], self.acc[bad_action], self.prev_action[bad_action] = held
             self.reload |= bad_action

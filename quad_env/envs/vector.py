@@ -73,7 +73,7 @@ class QuadFLCVectorEnv(VectorEnv):
                 self._batch.reset_env(i, self._rngs[i], options)
         self._autoreset[:] = False
         self._has_reset = True
-        return self._batch.obs, self._base_info()
+        return self._batch.obs, self._base_info(self._batch.step_idx * self.config.dt_env)
 
     def step(self, actions):
         if not self._has_reset:
@@ -87,7 +87,7 @@ class QuadFLCVectorEnv(VectorEnv):
                 bad[resetting] = False
         b.new_outputs()  # (the arrays returned last step stay the caller's)
         reward, terminated, truncated, terms = b.step(a, bad)
-        info = self._base_info(terms)
+        info = self._base_info(b.t, terms)
         if len(resetting):
             # next-step autoreset: these envs ended last step; restart them instead
             b.reset_envs(resetting, self._rngs, self._generators)
@@ -117,9 +117,9 @@ class QuadFLCVectorEnv(VectorEnv):
             self._generator_list = List(self._rngs)
         return self._generator_list
 
-    def _base_info(self, terms: np.ndarray | None = None) -> dict[str, Any]:
+    def _base_info(self, t: np.ndarray, terms: np.ndarray | None = None) -> dict[str, Any]:
         everywhere = np.ones(self.num_envs, dtype=bool)
-        info: dict[str, Any] = {"t": self._batch.step_idx * self.config.dt_env, "_t": everywhere}
+        info: dict[str, Any] = {"t": t, "_t": everywhere}
         if terms is not None:  # (rows of the batch's reward terms, new at every step)
             for j, k in enumerate(REWARD_TERMS):
                 info[k] = terms[j]
