@@ -14,7 +14,8 @@ What is measured:
     the median wall time of ``quad_env.simulate(...)`` (arrays in, FlightLog and metrics out) and,
     separately, of the bare compiled rollout (``quad_env.core.rollout_kernel`` on prepared arrays).
 (c) the batched FLC + RK4 env step (``quad_env.core.env_step_kernel``, gains mode, zero action,
-    one substep): env-steps per second at N = 1, 64, 1024, 4096, timing the kernel calls only,
+    one substep): env-steps per second at N = 1, 64, 1024, 4096 (the sizes in turn, round after
+    round, the median and range over the rounds), timing the kernel calls only,
     and the CPU time per env-step summed over threads (steadier than the wall time on a shared
     machine, whose speed can change twofold from one minute to the next).
 
@@ -216,24 +217,28 @@ def main(argv: list[str] | None = None) -> int:
         rows.append((f"60 s scenario: bare rollout_kernel, median of {max(reps, 7)}", f"{kernel_ms:.2f} ms",
                      f"< {REQUIRED_SCENARIO_MS:g} ms", _status(kernel_ms < REQUIRED_SCENARIO_MS)))  # fmt: skip
 
-        # (c) the batched env step
+        # (c) the batched env step: the batch sizes in turn, round after round, so that each
+        # median spans the whole measurement (the machine's speed drifts from minute to minute)
         env_reps = max(reps, 7)
-        results, cpu_ns = {}, {}
-        for n in BATCH_SIZES:
-            bench = EnvBench(n, steps)
+        benches = {n: EnvBench(n, steps) for n in BATCH_SIZES}
+        walls: dict[int, list[float]] = {n: [] for n in BATCH_SIZES}
+        cpus: dict[int, list[float]] = {n: [] for n in BATCH_SIZES}
+        for bench in benches.values():
             bench.run()  # warm up (and first-touch the arrays)
-            walls, cpus = [], []
-            for _ in range(env_reps):
-                walls.append(bench.run())
-                cpus.append(bench.cpu_time)
+        for _ in range(env_reps):
+            for n, bench in benches.items():
+                walls[n].append(bench.run())
+                cpus[n].append(bench.cpu_time)
+        for bench in benches.values():
             assert (bench.codes == 0).all(), "the benchmark flight left the limits"
-            results[n] = n * steps / statistics.median(walls)
-            cpu_ns[n] = 1e9 * statistics.median(cpus) / (n * steps)
         for n in BATCH_SIZES:
-            label = f"batched FLC + RK4 env step (core), N = {n}: median of {env_reps} x {steps} steps"
-            value = f"{results[n] / 1e6:.2f} M env-steps/s ({cpu_ns[n]:.0f} ns of CPU per env-step)"
+            rates = [n * steps / w / 1e6 for w in walls[n]]
+            label = f"batched FLC + RK4 env step (core), N = {n}: median of {env_reps} rounds x {steps} steps"
+            value = (f"{statistics.median(rates):.2f} M env-steps/s (rounds: {min(rates):.2f} to {max(rates):.2f}; "
+                     f"{1e9 * statistics.median(cpus[n]) / (n * steps):.0f} ns of CPU per env-step)")
             if n == REQUIRED_N:
-                rows.append((label, value, f">= {REQUIRED_STEPS_PER_S / 1e6:g} M/s", _status(results[n] >= REQUIRED_STEPS_PER_S)))
+                ok = statistics.median(rates) * 1e6 >= REQUIRED_STEPS_PER_S
+                rows.append((label, value, f">= {REQUIRED_STEPS_PER_S / 1e6:g} M/s", _status(ok)))
             else:
                 rows.append((label, value, "-", "-"))
         rows.append(("numba threads (threading layer)", f"{numba.get_num_threads()} ({numba.threading_layer()})", "-", "-"))

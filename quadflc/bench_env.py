@@ -6,7 +6,8 @@ same run so machine noise cancels.  Used by ``benchmarks/env_speed.py`` and ``qu
   ``SyncVectorEnv`` of 16 single envs;
 * SB3 PPO training throughput with the native adapter vs ``DummyVecEnv`` over the same envs.
 
-Every figure is the median of several repetitions.
+Every figure is the median of several rounds; in each round the runs a ratio compares follow
+one another, and the ratio is the median of the rounds' ratios.
 """
 
 from __future__ import annotations
@@ -37,7 +38,15 @@ def _median_rate(fn, steps: int, repeats: int) -> float:
     return float(np.median(rates))
 
 
-def single_env_rate(env_id: str, steps: int, repeats: int, **kwargs) -> float:
+def _rate(fn, steps: int) -> float:
+    t0 = time.perf_counter()
+    fn(steps)
+    return steps / (time.perf_counter() - t0)
+
+
+def single_env_runner(env_id: str, **kwargs):
+    """A function stepping ``gym.make(env_id)`` n times with random actions (resetting at episode
+    ends), warmed up (and compiled)."""
     import gymnasium as gym
 
     import quad_env  # noqa: F401  (registers QuadFLC-v0)
@@ -53,13 +62,13 @@ def single_env_rate(env_id: str, steps: int, repeats: int, **kwargs) -> float:
             if term or trunc:
                 env.reset()
 
-    run(200)  # warm-up (and compilation)
-    rate = _median_rate(run, steps, repeats)
-    env.close()
-    return rate
+    run(200)
+    return run
 
 
-def native_vector_rate(num_envs: int, steps: int, repeats: int, random_actions: bool = True) -> float:
+def native_vector_runner(num_envs: int, random_actions: bool = True):
+    """A function stepping a QuadFLCVectorEnv of num_envs n times (uniform random actions in
+    [-1, 1], or zeros), warmed up; its rate times num_envs is env-steps/s."""
     from quad_env.envs.vector import QuadFLCVectorEnv
 
     venv = QuadFLCVectorEnv(num_envs=num_envs)
@@ -72,10 +81,11 @@ def native_vector_rate(num_envs: int, steps: int, repeats: int, random_actions: 
             venv.step(actions[k % 8])
 
     run(5)
-    return _median_rate(run, steps, repeats) * num_envs
+    return run
 
 
-def sync_vector_rate(num_envs: int, steps: int, repeats: int) -> float:
+def sync_vector_runner(num_envs: int):
+    """The same for ``gym.make_vec("QuadFLC-v0", num_envs, vectorization_mode="sync")``."""
     import gymnasium as gym
 
     import quad_env  # noqa: F401
@@ -90,9 +100,22 @@ def sync_vector_rate(num_envs: int, steps: int, repeats: int) -> float:
             venv.step(actions[k % 8])
 
     run(20)
-    rate = _median_rate(run, steps, repeats) * num_envs
-    venv.close()
-    return rate
+    return run
+
+
+def interleaved(runners: dict, steps: dict, scale: dict, rounds: int) -> dict[str, np.ndarray]:
+    """Rates (per second, times ``scale``) of each runner over ``rounds`` rounds; within a round
+    the runners run one after the other, so a ratio of two of them is taken over seconds, not
+    minutes (the machine's speed drifts by up to 2x from one minute to the next)."""
+    rates: dict[str, list[float]] = {k: [] for k in runners}
+    for _ in range(rounds):
+        for k, run in runners.items():
+            rates[k].append(_rate(run, steps[k]) * scale[k])
+    return {k: np.array(v) for k, v in rates.items()}
+
+
+def _spread(v: np.ndarray) -> str:
+    return f"(rounds: {v.min():,.0f} to {v.max():,.0f})"
 
 
 def ppo_rate(adapter: bool, num_envs: int, timesteps: int, repeats: int) -> float:
@@ -113,22 +136,26 @@ def ppo_rate(adapter: bool, num_envs: int, timesteps: int, repeats: int) -> floa
 
 
 def run_env_benchmarks(quick: bool = False) -> list[Row]:
-    reps = 3 if quick else 7
-    single_steps = 2000 if quick else 10000
+    rounds = 3 if quick else 9
     rows: list[Row] = []
-    quad = single_env_rate("QuadFLC-v0", single_steps, reps)
-    cart = single_env_rate("CartPole-v1", single_steps, reps)
-    rows.append(Row("single env, gym.make, random actions", quad, "steps/s", f"CartPole-v1: {cart:,.0f} steps/s",
-                    quad / cart, ">= 0.5x CartPole", quad / cart >= 0.5))
+    single = interleaved({"quad": single_env_runner("QuadFLC-v0"), "cart": single_env_runner("CartPole-v1")},
+                         steps={"quad": 1000 if quick else 3000, "cart": 1000 if quick else 3000},
+                         scale={"quad": 1, "cart": 1}, rounds=rounds)
+    quad, cart, ratio = np.median(single["quad"]), np.median(single["cart"]), np.median(single["quad"] / single["cart"])
+    rows.append(Row(f"single env, gym.make, random actions, median of {rounds} rounds {_spread(single['quad'])}", quad,
+                    "steps/s", f"CartPole-v1: {cart:,.0f} steps/s", ratio, ">= 0.5x CartPole", ratio >= 0.5))
     n_big = 1024 if quick else 4096
-    sync = sync_vector_rate(16, 100 if quick else 500, reps)
-    for random_actions in (True, False):
-        native = native_vector_rate(n_big, 20 if quick else 100, reps, random_actions)
-        what = "random actions (episodes end and reset often)" if random_actions else "zero action (the paper FLC)"
-        rows.append(Row(f"native vector env, N = {n_big}, {what}", native, "env-steps/s",
-                        f"SyncVectorEnv x16 (random actions): {sync:,.0f} env-steps/s", native / sync,
+    vec = interleaved({"sync": sync_vector_runner(16), "random": native_vector_runner(n_big, True),
+                       "zero": native_vector_runner(n_big, False)},
+                      steps={"sync": 100 if quick else 300, "random": 20 if quick else 80, "zero": 20 if quick else 80},
+                      scale={"sync": 16, "random": n_big, "zero": n_big}, rounds=rounds)
+    sync = np.median(vec["sync"])
+    for key, what in (("random", "random actions (episodes end and reset often)"), ("zero", "zero action (the paper FLC)")):
+        native, ratio = np.median(vec[key]), np.median(vec[key] / vec["sync"])
+        rows.append(Row(f"native vector env, N = {n_big}, {what}, median of {rounds} rounds {_spread(vec[key])}", native,
+                        "env-steps/s", f"SyncVectorEnv x16 (random actions): {sync:,.0f} env-steps/s", ratio,
                         ">= 100x SyncVectorEnv(16) and >= 3M env-steps/s",
-                        None if quick else bool(native / sync >= 100 and native >= 3e6)))
+                        None if quick else bool(ratio >= 100 and native >= 3e6)))
     n_ppo = 16
     ts = n_ppo * 128 * (1 if quick else 4)
     fast = ppo_rate(True, n_ppo, ts, 2 if quick else 3)
