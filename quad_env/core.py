@@ -701,9 +701,10 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms
     step) and ``refs[i, n_sub]`` (its end) are written.  ``base_gains`` (1, 6, 3); ``weights``
     = (position, yaw, effort, smoothness, termination).  Writes observations (N, OBS_SIZE),
     rewards (N,) and their five terms (5, N), termination codes (N,) and flags (N,), the
-    time-limit flags (N,), the env time after the step (N,) (``step`` is advanced here), and accumulates the episode metrics in ``acc`` (N, 7) = ISE x,
-    y, z, psi, IAE position, effort, min cos(tilt) (start it at 1).  A non-finite state is
-    rolled back to the last finite one (so observations stay finite)."""
+    time-limit flags (N,) and the env time after the step (N,) (``step`` is advanced here), and
+    accumulates the episode metrics in ``acc`` (N, 7) = ISE x, y, z, psi, IAE position, effort,
+    min cos(tilt) (start it at 1).  A non-finite state is rolled back to the last finite one (so
+    observations stay finite)."""
     c = load_cc(cc)
     uh = (u_hover[0], u_hover[1], u_hover[2], u_hover[3])
     us = (u_scale[0], u_scale[1], u_scale[2], u_scale[3])
