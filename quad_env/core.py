@@ -652,24 +652,25 @@ def all_finite(a):
 
 
 @jit
-def episode_table(acc, step, dt_env, idx, out):
+def episode_table(acc, step, dt_env, idx, cols, out):
     """The episode metrics of envs ``idx`` (EnvBatch's EPISODE_METRICS, in that order) from their
-    sums ``acc`` (see env_step_kernel) and env-step counts, into columns ``idx`` of ``out``
-    (10, N): ISE x, y, z, psi and position, IAE position, RMS position error, effort, the
-    largest tilt (deg), the duration (s)."""
-    for i in idx:
+    sums ``acc`` (see env_step_kernel) and env-step counts, env ``idx[q]`` into column
+    ``cols[q]`` of ``out`` (10, M): ISE x, y, z, psi and position, IAE position, RMS position
+    error, effort, the largest tilt (deg), the duration (s)."""
+    for q in range(len(idx)):
+        i, j = idx[q], cols[q]
         duration = step[i] * dt_env
         ise = acc[i, 0] + acc[i, 1] + acc[i, 2]
-        out[0, i] = acc[i, 0]
-        out[1, i] = acc[i, 1]
-        out[2, i] = acc[i, 2]
-        out[3, i] = acc[i, 3]
-        out[4, i] = ise
-        out[5, i] = acc[i, 4]
-        out[6, i] = math.sqrt(ise / max(duration, 1e-12))
-        out[7, i] = acc[i, 5]
-        out[8, i] = math.acos(min(max(acc[i, 6], -1.0), 1.0)) * (180.0 / math.pi)
-        out[9, i] = duration
+        out[0, j] = acc[i, 0]
+        out[1, j] = acc[i, 1]
+        out[2, j] = acc[i, 2]
+        out[3, j] = acc[i, 3]
+        out[4, j] = ise
+        out[5, j] = acc[i, 4]
+        out[6, j] = math.sqrt(ise / max(duration, 1e-12))
+        out[7, j] = acc[i, 5]
+        out[8, j] = math.acos(min(max(acc[i, 6], -1.0), 1.0)) * (180.0 / math.pi)
+        out[9, j] = duration
 
 
 @jit

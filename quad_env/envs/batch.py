@@ -255,13 +255,16 @@ class EnvBatch:
         """The episode metrics (EPISODE_METRICS order) of envs ``idx`` as a (10, N) table, zeros in
         the other columns: ISE per axis and yaw, ISE and IAE of the position, RMS position error,
         effort, largest tilt (deg), duration (s); the sums at the dt resolution."""
+        idx = np.asarray(idx, dtype=np.int64)
         table = np.zeros((len(EPISODE_METRICS), self.n))
-        episode_table(self.acc, self.step_idx, self.cfg.dt_env, np.asarray(idx, dtype=np.int64), table)
+        episode_table(self.acc, self.step_idx, self.cfg.dt_env, idx, idx, table)
         return table
 
     def episode_metrics(self, idx: np.ndarray) -> dict[str, np.ndarray]:
-        """metrics_table of envs ``idx`` as a dict of arrays over idx."""
-        table = self.metrics_table(idx)[:, idx]
+        """The same metrics as a dict of arrays over ``idx``."""
+        idx = np.asarray(idx, dtype=np.int64)
+        table = np.empty((len(EPISODE_METRICS), len(idx)))
+        episode_table(self.acc, self.step_idx, self.cfg.dt_env, idx, np.arange(len(idx)), table)
         return dict(zip(EPISODE_METRICS, table))
 
 
