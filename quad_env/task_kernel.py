@@ -1,4 +1,5 @@
-"""The default task distribution, sampled by compiled code: the vector env's resets.
+"""The default task distribution, sampled by compiled code: the vector env's resets, and its
+multi-threaded step, which folds the next-step autoresets into the step's own kernel call.
 
 :meth:`quad_env.scenarios.TaskDistribution.sample` is the definition; :func:`sample_task` draws
 the same numbers from the same generator in the same order and does the same arithmetic (IEEE,
@@ -10,7 +11,9 @@ anything else (user families, parameter randomisation, reset options) stays on t
 numba's ``np.random.Generator`` runs on the bit generator of the Python object it was given (so
 the env's generator advances as if NumPy had drawn) and reproduces NumPy's ``random``,
 ``integers`` and ``normal`` streams.  Generators reach the kernel in a ``numba.typed.List``,
-built once per seeding: unboxing a Generator per call would cost more than the draws.
+built once per seeding: unboxing a Generator per call would cost more than the draws.  (The
+kernels here keep numba's reference-counting runtime, which the typed list needs; the core's
+block functions they call are compiled without it, see ``quad_env._jit``.)
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from quad_env.core import reset_vehicle
+from quad_env.core import BLOCK, env_block, reset_vehicle
 from quad_env.disturbance import KIND_GAUSSIAN, KIND_NONE
 from quad_env.scenarios import TaskDistribution
 from quad_env.trajectory import RandomEllipses, RandomFigureEights, RandomHelices, RandomSetpoints
@@ -239,3 +242,33 @@ reset_sampled_parallel = nb.njit(cache=True, error_model="numpy", parallel=True)
 #: from this many envs on, EnvBatch.reset_envs uses reset_sampled_parallel (a few microseconds
 #: of thread wake-up, against about 2 us per env reset)
 PARALLEL_RESETS = 16
+
+
+@nb.njit(cache=True, error_model="numpy", parallel=True)
+def env_step_parallel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
+                      cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+                      obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch, autoreset, python_reset, gens, tc,
+                      code, ranges, cum, n_steps_task, sample_scratch):
+    """One env step of N envs, the blocks on numba's threads (vector envs from PARALLEL_MIN envs
+    on), with the next-step autoresets folded in: ``quad_env.core.env_block`` on every block
+    (its docstring has the first arguments), then, in the same block, each env i with
+    ``autoreset[i]`` and not ``python_reset[i]`` restarts with a task drawn from ``gens[i]``
+    (what ``reset_sampled`` does; the task coded by ``tc, code, ranges, cum``, episodes of
+    ``n_steps_task`` env steps) and reports reward 0, zero reward terms, time 0 and neither flag.
+    The caller resets the other envs it wants restarted."""
+    n = x.shape[0]
+    for b in nb.prange(scratch.shape[0]):
+        env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
+                  cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights, obs,
+                  reward, reward_terms, codes, term, trunc, t_out, acc, scratch)
+        for i in range(b * BLOCK, min(n, b * BLOCK + BLOCK)):
+            if autoreset[i] and not python_reset[i]:
+                sample_task(gens[i], tc, code, ranges, cum, i, x, coefs, terms, sample_scratch[i])
+                reset_vehicle(i, x, mem, refs, coefs, custom, n_sub, dt, base_gains, cc, u_hover, u_scale, obs_low,
+                              obs_high, obs, step, n_steps, n_steps_task, prev_action, acc, codes, reload)
+                reward[i] = 0.0
+                for j in range(reward_terms.shape[0]):
+                    reward_terms[j, i] = 0.0
+                term[i] = False
+                trunc[i] = False
+                t_out[i] = 0.0

@@ -1,9 +1,10 @@
 """The state of N envs and their step, shared by QuadFLCEnv (N = 1) and QuadFLCVectorEnv.
 
 One ``EnvBatch.step`` is one call of the compiled core for all N envs (which also evaluates the
-built-in trajectories); ``EnvBatch.reset_envs`` resets many envs in one compiled call when their
-task is a TaskDistribution the compiled sampler covers.  Per-env Python runs only for the other
-resets (and reset options) and for user trajectories.
+built-in trajectories and, from PARALLEL_MIN envs on, restarts the envs the vector env
+autoresets); ``EnvBatch.reset_envs`` resets many envs in one compiled call when their task is a
+TaskDistribution the compiled sampler covers.  Per-env Python runs only for the other resets
+(and reset options) and for user trajectories.
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from quad_env.core import (
     CODE_NAMES,
     OBS_SIZE,
     block_scratch,
-    env_step_kernel,
     env_step_serial,
     episode_table,
     observe,
@@ -30,7 +30,7 @@ from quad_env.dynamics import LAG_STATE_SIZE, PARALLEL_MIN
 from quad_env.envs.config import EnvConfig
 from quad_env.params import QuadParams, resolve_params
 from quad_env.scenarios import Scenario, get_scenario
-from quad_env.task_kernel import PARALLEL_RESETS, TaskCode, reset_sampled, reset_sampled_parallel
+from quad_env.task_kernel import N_T, PARALLEL_RESETS, TaskCode, env_step_parallel, reset_sampled, reset_sampled_parallel
 from quad_env.trajectory import AXIS_COEFFS, SineSum, check_trajectory, reference_table
 
 NONFINITE_ACTION_REASON = "non_finite_action"
@@ -39,12 +39,16 @@ REWARD_TERMS = ("reward_position", "reward_yaw", "reward_effort", "reward_smooth
 EPISODE_METRICS = ("ise_x", "ise_y", "ise_z", "ise_psi", "ise_position", "iae_position", "rmse_position",
                    "effort", "max_tilt_deg", "duration")  # fmt: skip
 RESET_OPTIONS = ("scenario", "initial_state", "params")
-#: reason by termination code (CODE_OK: none)
-_REASONS = np.array([CODE_NAMES.get(c, "") for c in range(max(CODE_NAMES) + 1)], dtype=object)
+#: reason by termination code (CODE_OK: none), as a NumPy string array (cheaper to make than an object one)
+_REASON_NAMES = [CODE_NAMES.get(c, "") for c in range(max(CODE_NAMES) + 1)]
+_REASONS = np.array(_REASON_NAMES, dtype=f"<U{max(len(r) for r in [*_REASON_NAMES, NONFINITE_ACTION_REASON])}")
 
 
 class EnvBatch:
-    def __init__(self, config: EnvConfig, n: int) -> None:
+    """N envs of one configuration.  ``generators`` (from PARALLEL_MIN envs on: required) gives the
+    envs' generators as the numba typed list the compiled resets read (see reset_envs)."""
+
+    def __init__(self, config: EnvConfig, n: int, generators: Callable[[], object] | None = None) -> None:
         self.cfg = config
         self.n = n
         d = config.decimation
@@ -56,7 +60,7 @@ class EnvBatch:
         self.terms = np.zeros((n, 1, TERM_SIZE))
         self.terms[:, :, 0] = KIND_NONE
         self.coefs = np.zeros((n, 4, AXIS_COEFFS))
-        # envs changed since the kernel last held them in its scratch (see env_step_kernel)
+        # envs changed since the kernel last held them in its scratch (see quad_env.core.env_block)
         self.reload = np.ones(n, dtype=np.bool_)
         self.custom: list[object | None] = [None] * n
         # envs the compiled resets do not cover (a user trajectory, or a vehicle from reset options)
@@ -72,7 +76,10 @@ class EnvBatch:
         self.scenarios = np.full(n, None, dtype=object)  # each env's Scenario (None: drawn by the compiled sampler)
         self.vehicle: list[QuadParams] = [config.params] * n
         self.cc = config.cascade.constants(config.dt)
-        self._kernel = env_step_kernel if n >= PARALLEL_MIN else env_step_serial
+        self.parallel = n >= PARALLEL_MIN  # (the step kernel runs the blocks on numba's threads)
+        if self.parallel and generators is None:
+            raise ValueError(f"EnvBatch of {n} envs (>= {PARALLEL_MIN}) needs the generators of its envs")
+        self.generators = generators
         self.log_gain_range = math.log(config.gain_range)
         self.u_hover = config.u_hover
         self.limits = config.limits
@@ -85,13 +92,16 @@ class EnvBatch:
         self.weights = np.array([w.position, w.yaw, w.effort, w.smoothness, w.termination])
         self.reward = np.zeros(n)
         self.reward_terms = np.zeros((len(REWARD_TERMS), n))
-        self._no_reasons = np.full(n, "", dtype=object)
         self.scratch = block_scratch(n)
         # the compiled sampler of the task distribution (None: resets run the Python path)
         self.task_code = TaskCode.of(config.task) if config.param_randomization is None else None
         if self.task_code is not None:
             self._grow_terms(self.task_code.max_terms)
         self._sample_scratch = np.zeros((n, 9))  # (a row per env: the parallel resets)
+        self._no_resets = np.zeros(n, dtype=np.bool_)
+        tc = self.task_code  # (the parallel step kernel restarts envs only when the compiled sampler covers the task)
+        self._task_arrays = ((tc.constants, tc.family_codes, tc.family_ranges, tc.cumulative_weights) if tc is not None
+                             else (np.zeros(N_T), np.zeros(1, dtype=np.int64), np.zeros((1, 6, 2)), np.ones(1)))
 
     # reset -------------------------------------------------------------------------------------
     def reset_env(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
@@ -204,23 +214,41 @@ class EnvBatch:
         self.term = np.empty_like(self.term)
         self.t = np.empty_like(self.t)
 
-    def step(self, action: np.ndarray, bad_action: np.ndarray | None = None):
+    def step(self, action: np.ndarray, bad_action: np.ndarray | None = None, autoreset: np.ndarray | None = None,
+             rngs: list[np.random.Generator] | None = None):
         """Advance all envs.  ``action`` (N, A) is finite, owned by the caller and clipped here in
         place; ``bad_action`` marks envs whose action was non-finite (they do not move and
-        terminate).  Returns (reward, terminated, truncated, reward terms (5, N) in REWARD_TERMS
-        order); the batch writes these arrays again at the next step (see new_outputs)."""
+        terminate).  ``autoreset`` (N,) marks envs to restart instead (the vector env's next-step
+        autoreset: they ended last step; env i draws from ``rngs[i]``): their action is ignored and
+        they report their first observation, reward 0, zero reward terms, time 0 and neither
+        flag.  Returns (reward, terminated, truncated, reward terms (5, N) in REWARD_TERMS order);
+        the batch writes these arrays again at the next step (see new_outputs)."""
         cfg = self.cfg
         if self._custom_idx:
             self._fill_custom_refs()
+        resetting = np.nonzero(autoreset)[0] if autoreset is not None else ()
+        if len(resetting) and bad_action is not None:
+            bad_action[resetting] = False
         bad = bad_action is not None and bool(bad_action.any())
         if bad:
             held = (self.x[bad_action].copy(), self.mem[bad_action].copy(), self.acc[bad_action].copy(),
                     self.prev_action[bad_action].copy())
-        self._kernel(self.x, self.mem, self.step_idx, self.n_steps, self.coefs, self.is_custom, self.refs, self.p, self.reload,
-                     self.terms, self.gains, action, self.prev_action, cfg.mode, self.cc, cfg.dt, cfg.decimation, self.u_hover,
-                     cfg.u_scale, cfg.residual_scale, self.log_gain_range, self.limits, self.obs_low, self.obs_high,
-                     self.weights, self.obs, self.reward, self.reward_terms, self.codes, self.term, self.trunc, self.t,
-                     self.acc, self.scratch)
+        args = (self.x, self.mem, self.step_idx, self.n_steps, self.coefs, self.is_custom, self.refs, self.p, self.reload,
+                self.terms, self.gains, action, self.prev_action, cfg.mode, self.cc, cfg.dt, cfg.decimation, self.u_hover,
+                cfg.u_scale, cfg.residual_scale, self.log_gain_range, self.limits, self.obs_low, self.obs_high,
+                self.weights, self.obs, self.reward, self.reward_terms, self.codes, self.term, self.trunc, self.t,
+                self.acc, self.scratch)
+        if self.parallel:  # the kernel also restarts the resetting envs its compiled sampler covers
+            folded = autoreset is not None and self.task_code is not None
+            n_steps = self._episode_steps(cfg.task.duration) if folded else 1
+            env_step_parallel(*args, autoreset if folded else self._no_resets, self.python_reset, self.generators(),
+                              *self._task_arrays, n_steps, self._sample_scratch)
+            if len(resetting):
+                self.scenarios[resetting] = None  # (drawn into the arrays; not built as an object)
+                if folded:
+                    resetting = resetting[self.python_reset[resetting]]
+        else:
+            env_step_serial(*args)
         terminated = self.term
         if bad:
             self.x[bad_action], self.mem[bad_action], self.acc[bad_action], self.prev_action[bad_action] = held
@@ -234,6 +262,13 @@ class EnvBatch:
                 observe(self.x, i, self.refs, 0, self.mem, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
             terminated |= bad_action
             self.trunc[bad_action] = False
+        if len(resetting):  # the resets the kernel did not do
+            self.reset_envs(resetting, rngs, self.generators)
+            self.reward[resetting] = 0.0
+            self.reward_terms[:, resetting] = 0.0
+            terminated[resetting] = False
+            self.trunc[resetting] = False
+            self.t[resetting] = 0.0
         return self.reward, terminated, self.trunc, self.reward_terms
 
     # reporting ---------------------------------------------------------------------------------
@@ -243,8 +278,8 @@ class EnvBatch:
         return CODE_NAMES.get(int(self.codes[i]), "")
 
     def termination_reasons(self, terminated: np.ndarray, bad_action: np.ndarray | None) -> np.ndarray:
-        """``termination_reason`` of every env as an object array ("" where not terminated)."""
-        reasons = self._no_reasons.copy()
+        """``termination_reason`` of every env as a NumPy string array ("" where not terminated)."""
+        reasons = np.zeros(self.n, dtype=_REASONS.dtype)
         ended = np.nonzero(terminated)[0]
         reasons[ended] = _REASONS[self.codes[ended]]
         if bad_action is not None:

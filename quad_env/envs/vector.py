@@ -23,8 +23,9 @@ class QuadFLCVectorEnv(VectorEnv):
     * Seeding: ``reset(seed=s)`` seeds env i with ``s + i`` (or pass a list of seeds), so env i
       reproduces ``QuadFLCEnv`` seeded ``s + i`` step for step.
     * ``info`` holds arrays over envs (``reward_*``, ``t``), and, for envs whose episode ended
-      this step, ``termination_reason`` and the ``episode_metrics`` keys, each with its ``_key``
-      mask as gymnasium's vector envs do.
+      this step, ``termination_reason`` (a NumPy string array, "" where not terminated) and the
+      ``episode_metrics`` keys, each with its ``_key`` mask as gymnasium's vector envs do.  The
+      masks are read-only, and may be shared between keys and steps.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -42,13 +43,16 @@ class QuadFLCVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.render_mode = None
-        self._batch = EnvBatch(self.config, self.num_envs)
+        self._batch = EnvBatch(self.config, self.num_envs, self._generators)
         if max_episode_steps is not None:
             # gym.make_vec passes the registered limit: episodes are truncated there at the latest
             self._batch.max_steps = int(check_number("max_episode_steps", max_episode_steps, low=1, integer=True))
         self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._generator_list = None  # numba's typed list of self._rngs (see _generators)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        # the info mask of the keys every env has (read-only: one array serves every step and key)
+        self._everywhere = np.ones(self.num_envs, dtype=bool)
+        self._everywhere.flags.writeable = False
         self._has_reset = False
 
     # gymnasium API ---------------------------------------------------------------------------------
@@ -80,22 +84,10 @@ class QuadFLCVectorEnv(VectorEnv):
             raise RuntimeError("QuadFLCVectorEnv.step() called before reset()")
         b = self._batch
         a, bad = validate_actions(actions, self.config, "actions", self.num_envs)
-        resetting = np.nonzero(self._autoreset)[0]
-        if len(resetting):
-            a[resetting] = 0.0
-            if bad is not None:
-                bad[resetting] = False
         b.new_outputs()  # (the arrays returned last step stay the caller's)
-        reward, terminated, truncated, terms = b.step(a, bad)
+        # next-step autoreset: the envs that ended last step restart instead (in the same call)
+        reward, terminated, truncated, terms = b.step(a, bad, self._autoreset, self._rngs)
         info = self._base_info(b.t, terms)
-        if len(resetting):
-            # next-step autoreset: these envs ended last step; restart them instead
-            b.reset_envs(resetting, self._rngs, self._generators)
-            reward[resetting] = 0.0
-            terminated[resetting] = False
-            truncated[resetting] = False
-            terms[:, resetting] = 0.0
-            info["t"][resetting] = 0.0
         done = terminated | truncated
         ended = np.nonzero(done)[0]
         if len(ended):
@@ -118,7 +110,7 @@ class QuadFLCVectorEnv(VectorEnv):
         return self._generator_list
 
     def _base_info(self, t: np.ndarray, terms: np.ndarray | None = None) -> dict[str, Any]:
-        everywhere = np.ones(self.num_envs, dtype=bool)
+        everywhere = self._everywhere
         info: dict[str, Any] = {"t": t, "_t": everywhere}
         if terms is not None:  # (rows of the batch's reward terms, new at every step)
             for j, k in enumerate(REWARD_TERMS):
