@@ -24,9 +24,11 @@ from quad_env.trajectory import N_SINES, Setpoint, SineSum, reference_table
 SHORT_TASK = TaskDistribution(duration=1.0)
 
 
-def lockstep(n: int, n_steps: int, seed: int, kwargs: dict, action_scale: float = 1.0, check=None) -> dict:
+def lockstep(n: int, n_steps: int, seed: int, kwargs: dict, action_scale: float = 1.0, check=None,
+             options: dict | None = None) -> dict:
     """Step QuadFLCVectorEnv(n) and single envs (for the indices ``check``, default all) with the
-    same actions and compare bit for bit.
+    same actions and compare bit for bit (the first reset with ``options``; the autoresets
+    take none).
 
     NEXT_STEP autoreset: on the step after env i's episode ended, the vector env resets env i
     (ignoring its action) and returns the first observation with reward 0 and both flags False;
@@ -34,9 +36,9 @@ def lockstep(n: int, n_steps: int, seed: int, kwargs: dict, action_scale: float 
     venv = QuadFLCVectorEnv(num_envs=n, **kwargs)
     check = list(range(n)) if check is None else list(check)
     envs = {i: QuadFLCEnv(**kwargs) for i in check}
-    v_obs, _ = venv.reset(seed=seed)
+    v_obs, _ = venv.reset(seed=seed, options=options)
     for i, env in envs.items():
-        obs, _ = env.reset(seed=seed + i)
+        obs, _ = env.reset(seed=seed + i, options=options)
         assert obs.tobytes() == v_obs[i].tobytes(), f"env {i} differs after reset"
     rng = np.random.default_rng(seed)
     ended = np.zeros(n, dtype=bool)
@@ -46,8 +48,9 @@ def lockstep(n: int, n_steps: int, seed: int, kwargs: dict, action_scale: float 
         v_obs, v_rew, v_term, v_trunc, v_info = venv.step(actions)
         for i, env in envs.items():
             if ended[i]:
-                obs, _ = env.reset()
-                rew, term, trunc, info = 0.0, False, False, {}
+                obs, info = env.reset()
+                rew, term, trunc = 0.0, False, False
+                info.update(dict.fromkeys(REWARD_TERMS, 0.0))
                 counts["autoresets"] += 1
             else:
                 obs, rew, term, trunc, info = env.step(actions[i])
@@ -55,6 +58,9 @@ def lockstep(n: int, n_steps: int, seed: int, kwargs: dict, action_scale: float 
             assert obs.tobytes() == v_obs[i].tobytes(), where
             assert rew == v_rew[i] or (rew == 0.0 and v_rew[i] == 0.0), where
             assert (term, trunc) == (bool(v_term[i]), bool(v_trunc[i])), where
+            assert info["t"] == v_info["t"][i], where
+            for key in REWARD_TERMS:
+                assert info[key] == v_info[key][i] or (info[key] == 0.0 and v_info[key][i] == 0.0), (where, key)
             if term:
                 assert v_info["termination_reason"][i] == info["termination_reason"], where
             if term or trunc:
@@ -107,6 +113,17 @@ def test_parallel_compiled_resets_equal_single_envs_in_lockstep():
     assert QuadFLCVectorEnv(num_envs=2, **kwargs)._batch.task_code is not None
     counts = lockstep(n, 70, seed=21, kwargs=kwargs, check=[*range(0, n, 9), n - 1])
     assert counts["truncated"] >= 2 * len(range(0, n, 9)) and counts["autoresets"] >= 2 * len(range(0, n, 9))
+
+
+def test_parallel_step_restarts_envs_after_python_resets_in_lockstep():
+    # the multi-threaded step restarts the envs the compiled sampler covers in its own call; an
+    # env whose episode came from reset options with a user trajectory restarts in Python (and
+    # from then on in the kernel): both kinds, side by side in one step
+    n = PARALLEL_MIN
+    kwargs = dict(scenario=TaskDistribution(duration=0.3), control="gains")
+    user = Scenario("user", WobblyUserTrajectory(), duration=0.2)
+    counts = lockstep(n, 60, seed=31, kwargs=kwargs, check=[*range(0, n, 17), n - 1], options={"scenario": user})
+    assert counts["autoresets"] >= 2 * len(range(0, n, 17))
 
 
 def test_list_of_seeds_seeds_each_env():
