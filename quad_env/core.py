@@ -1,8 +1,7 @@
 """Batched closed-loop kernels: the one compiled core behind simulate(), the env and the vector env.
 
-The rollout kernels (simulate()) and the env step (:func:`env_block`, run on every block by
-:func:`env_step_serial` and by ``quad_env.task_kernel.env_step_parallel``) advance vehicles in
-blocks of BLOCK with the same :func:`substep_block`,
+The rollout kernels (simulate()) and the env step kernels (:func:`env_block` on every block)
+advance vehicles in blocks of BLOCK with the same :func:`substep_block`,
 which runs the cascade (:mod:`quad_env.cascade`) and the RK4 step with rotor lag
 (:mod:`quad_env.dynamics`) on every lane of a block, as SIMD code (see "the block of vehicles").
 
@@ -686,9 +685,8 @@ def termination_penalty(remaining_steps, dte, weights, limits):
 def env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode, cc,
               dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights, obs, reward,
               reward_terms, codes, term, trunc, t_out, acc, scratch):
-    """Block b (envs b BLOCK .. b BLOCK + BLOCK - 1) of one env step of N envs: what
-    :func:`env_step_serial` does, for the kernels that run the blocks on numba's threads
-    (``quad_env.task_kernel.env_step_parallel``).
+    """Block b (envs b BLOCK .. b BLOCK + BLOCK - 1) of one env step of N envs (see
+    :func:`env_step_kernel`).
 
     ``scratch`` is ``block_scratch(N)``, kept by the caller from one step to the next: each
     vehicle's lane in it holds the vehicle (state, memory, parameters, trajectory coefficients,
@@ -720,13 +718,14 @@ def env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, b
                reward_terms, codes, term, trunc, t_out, acc, scratch)
 
 
-@jit
-def env_step_serial(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
+@parallel_jit
+def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
                     cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                     obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch):
-    """One env step of N envs on one thread (the single env, and vector envs below
-    PARALLEL_MIN envs): :func:`env_block` on every block (its docstring has the arguments)."""
-    for b in range(scratch.shape[0]):
+    """One env step of N envs: :func:`env_block` on every block (its docstring has the
+    arguments), the blocks on numba's threads; ``env_step_serial`` is the same on one thread
+    (the single env, and vector envs below PARALLEL_MIN envs)."""
+    for b in nb.prange(scratch.shape[0]):
         env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
                   cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights, obs,
                   reward, reward_terms, codes, term, trunc, t_out, acc, scratch)
@@ -742,6 +741,7 @@ def _serial_twin(kernel, name: str):
     return jit(twin)
 
 
+env_step_serial = _serial_twin(env_step_kernel, "env_step_serial")
 rollout_serial = _serial_twin(rollout_kernel, "rollout_serial")
 
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from quad_env.core import BLOCK, env_block, reset_vehicle
+from quad_env.core import BLOCK, env_step_kernel, reset_vehicle
 from quad_env.disturbance import KIND_GAUSSIAN, KIND_NONE
 from quad_env.scenarios import TaskDistribution
 from quad_env.trajectory import RandomEllipses, RandomFigureEights, RandomHelices, RandomSetpoints
@@ -249,18 +249,26 @@ def env_step_parallel(x, mem, step, n_steps, coefs, custom, refs, p, reload, ter
                       cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                       obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch, autoreset, python_reset, gens, tc,
                       code, ranges, cum, n_steps_task, sample_scratch):
-    """One env step of N envs, the blocks on numba's threads (vector envs from PARALLEL_MIN envs
-    on), with the next-step autoresets folded in: ``quad_env.core.env_block`` on every block
-    (its docstring has the first arguments), then, in the same block, each env i with
-    ``autoreset[i]`` and not ``python_reset[i]`` restarts with a task drawn from ``gens[i]``
-    (what ``reset_sampled`` does; the task coded by ``tc, code, ranges, cum``, episodes of
-    ``n_steps_task`` env steps) and reports reward 0, zero reward terms, time 0 and neither flag.
-    The caller resets the other envs it wants restarted."""
+    """One env step of N envs on numba's threads (vector envs from PARALLEL_MIN envs on), with
+    the next-step autoresets in the same call: ``quad_env.core.env_step_kernel`` (its docstring
+    has the first arguments), then each env i with ``autoreset[i]`` and not ``python_reset[i]``
+    restarts with a task drawn from ``gens[i]`` (what ``reset_sampled`` does; the task coded by
+    ``tc, code, ranges, cum``, episodes of ``n_steps_task`` env steps) and reports reward 0, zero
+    reward terms, time 0 and neither flag.  The caller resets the other envs it wants restarted.
+
+    The step runs as its own parallel region, compiled without numba's reference counting: in a
+    function with it (which the typed list needs), each block's call would count references to
+    every array it is handed, atomically, on both threads."""
+    env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
+                    cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+                    obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch)
     n = x.shape[0]
-    for b in nb.prange(scratch.shape[0]):
-        env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
-                  cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights, obs,
-                  reward, reward_terms, codes, term, trunc, t_out, acc, scratch)
+    waiting = 0
+    for i in range(n):
+        waiting += autoreset[i] and not python_reset[i]
+    if waiting == 0:
+        return
+    for b in nb.prange((n + BLOCK - 1) // BLOCK):  # (the envs of a block, as the step split them)
         for i in range(b * BLOCK, min(n, b * BLOCK + BLOCK)):
             if autoreset[i] and not python_reset[i]:
                 sample_task(gens[i], tc, code, ranges, cum, i, x, coefs, terms, sample_scratch[i])

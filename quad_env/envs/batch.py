@@ -19,6 +19,7 @@ from quad_env.core import (
     CODE_NAMES,
     OBS_SIZE,
     block_scratch,
+    env_step_kernel,
     env_step_serial,
     episode_table,
     observe,
@@ -30,7 +31,7 @@ from quad_env.dynamics import LAG_STATE_SIZE, PARALLEL_MIN
 from quad_env.envs.config import EnvConfig
 from quad_env.params import QuadParams, resolve_params
 from quad_env.scenarios import Scenario, get_scenario
-from quad_env.task_kernel import N_T, PARALLEL_RESETS, TaskCode, env_step_parallel, reset_sampled, reset_sampled_parallel
+from quad_env.task_kernel import PARALLEL_RESETS, TaskCode, env_step_parallel, reset_sampled, reset_sampled_parallel
 from quad_env.trajectory import AXIS_COEFFS, SineSum, check_trajectory, reference_table
 
 NONFINITE_ACTION_REASON = "non_finite_action"
@@ -98,10 +99,6 @@ class EnvBatch:
         if self.task_code is not None:
             self._grow_terms(self.task_code.max_terms)
         self._sample_scratch = np.zeros((n, 9))  # (a row per env: the parallel resets)
-        self._no_resets = np.zeros(n, dtype=np.bool_)
-        tc = self.task_code  # (the parallel step kernel restarts envs only when the compiled sampler covers the task)
-        self._task_arrays = ((tc.constants, tc.family_codes, tc.family_ranges, tc.cumulative_weights) if tc is not None
-                             else (np.zeros(N_T), np.zeros(1, dtype=np.int64), np.zeros((1, 6, 2)), np.ones(1)))
 
     # reset -------------------------------------------------------------------------------------
     def reset_env(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
@@ -238,15 +235,16 @@ class EnvBatch:
                 cfg.u_scale, cfg.residual_scale, self.log_gain_range, self.limits, self.obs_low, self.obs_high,
                 self.weights, self.obs, self.reward, self.reward_terms, self.codes, self.term, self.trunc, self.t,
                 self.acc, self.scratch)
-        if self.parallel:  # the kernel also restarts the resetting envs its compiled sampler covers
-            folded = autoreset is not None and self.task_code is not None
-            n_steps = self._episode_steps(cfg.task.duration) if folded else 1
-            env_step_parallel(*args, autoreset if folded else self._no_resets, self.python_reset, self.generators(),
-                              *self._task_arrays, n_steps, self._sample_scratch)
-            if len(resetting):
-                self.scenarios[resetting] = None  # (drawn into the arrays; not built as an object)
-                if folded:
-                    resetting = resetting[self.python_reset[resetting]]
+        if self.parallel and len(resetting) and self.task_code is not None:
+            # the same call restarts the resetting envs the compiled sampler covers
+            tc = self.task_code
+            env_step_parallel(*args, autoreset, self.python_reset, self.generators(), tc.constants, tc.family_codes,
+                              tc.family_ranges, tc.cumulative_weights, self._episode_steps(cfg.task.duration),
+                              self._sample_scratch)
+            self.scenarios[resetting] = None  # (drawn into the arrays; not built as an object)
+            resetting = resetting[self.python_reset[resetting]]
+        elif self.parallel:
+            env_step_kernel(*args)
         else:
             env_step_serial(*args)
         terminated = self.term
