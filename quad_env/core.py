@@ -1,7 +1,6 @@
 """Batched closed-loop kernels: the one compiled core behind simulate(), the env and the vector env.
 
-The rollout kernels (simulate()) and the env step kernels (:func:`env_block` on every block)
-advance vehicles in blocks of BLOCK with the same :func:`substep_block`,
+Both kernels below advance vehicles in blocks of BLOCK with the same :func:`substep_block`,
 which runs the cascade (:mod:`quad_env.cascade`) and the RK4 step with rotor lag
 (:mod:`quad_env.dynamics`) on every lane of a block, as SIMD code (see "the block of vehicles").
 
@@ -655,7 +654,7 @@ def all_finite(a):
 @jit
 def episode_table(acc, step, dt_env, idx, cols, out):
     """The episode metrics of envs ``idx`` (EnvBatch's EPISODE_METRICS, in that order) from their
-    sums ``acc`` (see env_block) and env-step counts, env ``idx[q]`` into column
+    sums ``acc`` (see env_step_kernel) and env-step counts, env ``idx[q]`` into column
     ``cols[q]`` of ``out`` (10, M): ISE x, y, z, psi and position, IAE position, RMS position
     error, effort, the largest tilt (deg), the duration (s)."""
     for q in range(len(idx)):
@@ -681,12 +680,11 @@ def termination_penalty(remaining_steps, dte, weights, limits):
     return -weights[4] * weights[0] * limits[1] * limits[1] * max(remaining_steps, 0) * dte
 
 
-@jit
-def env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode, cc,
-              dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights, obs, reward,
-              reward_terms, codes, term, trunc, t_out, acc, scratch):
-    """Block b (envs b BLOCK .. b BLOCK + BLOCK - 1) of one env step of N envs (see
-    :func:`env_step_kernel`).
+@parallel_jit
+def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
+                    cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
+                    obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch):
+    """One env step of N envs (the vector env and the single env, N = 1).
 
     ``scratch`` is ``block_scratch(N)``, kept by the caller from one step to the next: each
     vehicle's lane in it holds the vehicle (state, memory, parameters, trajectory coefficients,
@@ -713,22 +711,10 @@ def env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, b
     us = (u_scale[0], u_scale[1], u_scale[2], u_scale[3])
     g0 = gain_tuple(base_gains, 0, _ONES6)
     olo, ohi = _tuple23(obs_low), _tuple23(obs_high)
-    _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, g0, action, prev_action, mode, c, dt, n_sub,
-               uh, us, residual_scale, log_gain_range, limits, obs_low, obs_high, olo, ohi, weights, obs, reward,
-               reward_terms, codes, term, trunc, t_out, acc, scratch)
-
-
-@parallel_jit
-def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
-                    cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                    obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch):
-    """One env step of N envs: :func:`env_block` on every block (its docstring has the
-    arguments), the blocks on numba's threads; ``env_step_serial`` is the same on one thread
-    (the single env, and vector envs below PARALLEL_MIN envs)."""
     for b in nb.prange(scratch.shape[0]):
-        env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
-                  cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights, obs,
-                  reward, reward_terms, codes, term, trunc, t_out, acc, scratch)
+        _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, g0, action, prev_action, mode, c, dt,
+                   n_sub, uh, us, residual_scale, log_gain_range, limits, obs_low, obs_high, olo, ohi, weights, obs, reward,
+                   reward_terms, codes, term, trunc, t_out, acc, scratch)
 
 
 def _serial_twin(kernel, name: str):

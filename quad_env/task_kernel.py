@@ -13,7 +13,7 @@ the env's generator advances as if NumPy had drawn) and reproduces NumPy's ``ran
 ``integers`` and ``normal`` streams.  Generators reach the kernel in a ``numba.typed.List``,
 built once per seeding: unboxing a Generator per call would cost more than the draws.  (The
 kernels here keep numba's reference-counting runtime, which the typed list needs; the core's
-block functions they call are compiled without it, see ``quad_env._jit``.)
+kernels they call are compiled without it, see ``quad_env._jit``.)
 """
 
 from __future__ import annotations
@@ -255,10 +255,8 @@ def env_step_parallel(x, mem, step, n_steps, coefs, custom, refs, p, reload, ter
     restarts with a task drawn from ``gens[i]`` (what ``reset_sampled`` does; the task coded by
     ``tc, code, ranges, cum``, episodes of ``n_steps_task`` env steps) and reports reward 0, zero
     reward terms, time 0 and neither flag.  The caller resets the other envs it wants restarted.
-
-    The step runs as its own parallel region, compiled without numba's reference counting: in a
-    function with it (which the typed list needs), each block's call would count references to
-    every array it is handed, atomically, on both threads."""
+    (The step is the core's kernel, compiled without numba's reference counting; this function
+    keeps it for the typed list.)"""
     env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
                     cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                     obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch)
@@ -268,7 +266,7 @@ def env_step_parallel(x, mem, step, n_steps, coefs, custom, refs, p, reload, ter
         waiting += autoreset[i] and not python_reset[i]
     if waiting == 0:
         return
-    for b in nb.prange((n + BLOCK - 1) // BLOCK):  # (the envs of a block, as the step split them)
+    for b in nb.prange((n + BLOCK - 1) // BLOCK):  # (blocks of envs, as the step splits them)
         for i in range(b * BLOCK, min(n, b * BLOCK + BLOCK)):
             if autoreset[i] and not python_reset[i]:
                 sample_task(gens[i], tc, code, ranges, cum, i, x, coefs, terms, sample_scratch[i])
