@@ -302,9 +302,14 @@ def test_info_arrays_have_their_masks():
             for key in EPISODE_METRICS:
                 np.testing.assert_array_equal(info[f"_{key}"], done)
             np.testing.assert_array_equal(info["_termination_reason"], terminated)
+            reasons = info["termination_reason"]
+            assert reasons.dtype.kind == "U" and np.all(reasons[~terminated] == "")
+            assert all(r in ("tilt_limit", "position_error_limit", "non_finite_state") for r in reasons[terminated])
             assert np.all(np.isfinite(info["duration"][done])) and np.all(info["duration"][done] > 0)
         else:
             assert "termination_reason" not in info and "ise_x" not in info
+        with pytest.raises(ValueError, match="read-only"):  # (the masks may be shared: not writable)
+            info["_t"][0] = False
     assert saw_end
 
 

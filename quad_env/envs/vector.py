@@ -25,7 +25,8 @@ class QuadFLCVectorEnv(VectorEnv):
     * ``info`` holds arrays over envs (``reward_*``, ``t``), and, for envs whose episode ended
       this step, ``termination_reason`` (a NumPy string array, "" where not terminated) and the
       ``episode_metrics`` keys, each with its ``_key`` mask as gymnasium's vector envs do.  The
-      masks are read-only, and may be shared between keys and steps.
+      mask of the keys every env has (``_t``, ``_reward_*``) is one read-only array, shared
+      between keys and steps.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
