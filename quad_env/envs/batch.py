@@ -61,7 +61,7 @@ class EnvBatch:
         self.terms = np.zeros((n, 1, TERM_SIZE))
         self.terms[:, :, 0] = KIND_NONE
         self.coefs = np.zeros((n, 4, AXIS_COEFFS))
-        # envs changed since the kernel last held them in its scratch (see quad_env.core.env_block)
+        # envs changed since the kernel last held them in its scratch (see quad_env.core.env_step_kernel)
         self.reload = np.ones(n, dtype=np.bool_)
         self.custom: list[object | None] = [None] * n
         # envs the compiled resets do not cover (a user trajectory, or a vehicle from reset options)

@@ -86,7 +86,7 @@ class QuadFLCVectorEnv(VectorEnv):
         b = self._batch
         a, bad = validate_actions(actions, self.config, "actions", self.num_envs)
         b.new_outputs()  # (the arrays returned last step stay the caller's)
-        # next-step autoreset: the envs that ended last step restart instead (in the same call)
+        # next-step autoreset: the envs that ended last step restart instead (see EnvBatch.step)
         reward, terminated, truncated, terms = b.step(a, bad, self._autoreset, self._rngs)
         info = self._base_info(b.t, terms)
         done = terminated | truncated
