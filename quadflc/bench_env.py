@@ -38,10 +38,11 @@ def _median_rate(fn, steps: int, repeats: int) -> float:
     return float(np.median(rates))
 
 
-def _rate(fn, steps: int) -> float:
-    t0 = time.perf_counter()
+def _rate(fn, steps: int) -> tuple[float, float]:
+    """(calls per second of wall time, seconds of CPU per call over all of the process's threads)."""
+    c0, t0 = time.process_time(), time.perf_counter()
     fn(steps)
-    return steps / (time.perf_counter() - t0)
+    return steps / (time.perf_counter() - t0), (time.process_time() - c0) / steps
 
 
 def single_env_runner(env_id: str, **kwargs):
@@ -103,15 +104,20 @@ def sync_vector_runner(num_envs: int):
     return run
 
 
-def interleaved(runners: dict, steps: dict, scale: dict, rounds: int) -> dict[str, np.ndarray]:
+def interleaved(runners: dict, steps: dict, scale: dict, rounds: int) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """Rates (per second, times ``scale``) of each runner over ``rounds`` rounds; within a round
     the runners run one after the other, so a ratio of two of them is taken over seconds, not
-    minutes (the machine's speed drifts by up to 2x from one minute to the next)."""
+    minutes (the machine's speed drifts by up to 2x from one minute to the next).  Also the
+    median CPU time per unit of ``scale`` (ns, all threads), which the host's stealing of CPU
+    time from this VM inflates less than the wall time."""
     rates: dict[str, list[float]] = {k: [] for k in runners}
+    cpu: dict[str, list[float]] = {k: [] for k in runners}
     for _ in range(rounds):
         for k, run in runners.items():
-            rates[k].append(_rate(run, steps[k]) * scale[k])
-    return {k: np.array(v) for k, v in rates.items()}
+            rate, cpu_per_call = _rate(run, steps[k])
+            rates[k].append(rate * scale[k])
+            cpu[k].append(cpu_per_call / scale[k] * 1e9)
+    return {k: np.array(v) for k, v in rates.items()}, {k: float(np.median(v)) for k, v in cpu.items()}
 
 
 def _spread(v: np.ndarray) -> str:
@@ -138,22 +144,24 @@ def ppo_rate(adapter: bool, num_envs: int, timesteps: int, repeats: int) -> floa
 def run_env_benchmarks(quick: bool = False) -> list[Row]:
     rounds = 3 if quick else 9
     rows: list[Row] = []
-    single = interleaved({"quad": single_env_runner("QuadFLC-v0"), "cart": single_env_runner("CartPole-v1")},
+    single, _ = interleaved({"quad": single_env_runner("QuadFLC-v0"), "cart": single_env_runner("CartPole-v1")},
                          steps={"quad": 1000 if quick else 3000, "cart": 1000 if quick else 3000},
                          scale={"quad": 1, "cart": 1}, rounds=rounds)
     quad, cart, ratio = np.median(single["quad"]), np.median(single["cart"]), np.median(single["quad"] / single["cart"])
     rows.append(Row(f"single env, gym.make, random actions, median of {rounds} rounds {_spread(single['quad'])}", quad,
                     "steps/s", f"CartPole-v1: {cart:,.0f} steps/s", ratio, ">= 0.5x CartPole", ratio >= 0.5))
     n_big = 1024 if quick else 4096
-    vec = interleaved({"sync": sync_vector_runner(16), "random": native_vector_runner(n_big, True),
+    vec, cpu = interleaved({"sync": sync_vector_runner(16), "random": native_vector_runner(n_big, True),
                        "zero": native_vector_runner(n_big, False)},
                       steps={"sync": 100 if quick else 300, "random": 20 if quick else 80, "zero": 20 if quick else 80},
                       scale={"sync": 16, "random": n_big, "zero": n_big}, rounds=rounds)
     sync = np.median(vec["sync"])
     for key, what in (("random", "random actions (episodes end and reset often)"), ("zero", "zero action (the paper FLC)")):
         native, ratio = np.median(vec[key]), np.median(vec[key] / vec["sync"])
-        rows.append(Row(f"native vector env, N = {n_big}, {what}, median of {rounds} rounds {_spread(vec[key])}", native,
-                        "env-steps/s", f"SyncVectorEnv x16 (random actions): {sync:,.0f} env-steps/s", ratio,
+        rows.append(Row(f"native vector env, N = {n_big}, {what}, median of {rounds} rounds {_spread(vec[key])}; "
+                        f"{cpu[key]:,.0f} ns of CPU per env-step, both threads", native, "env-steps/s",
+                        f"SyncVectorEnv x16 (random actions): {sync:,.0f} env-steps/s, {cpu['sync']:,.0f} ns of CPU per env-step",
+                        ratio,
                         ">= 100x SyncVectorEnv(16) and >= 3M env-steps/s",
                         None if quick else bool(ratio >= 100 and native >= 3e6)))
     n_ppo = 16
