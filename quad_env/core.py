@@ -674,6 +674,20 @@ def episode_table(acc, step, dt_env, idx, cols, out):
 
 
 @jit
+def clear_step_outputs(idx, reward, reward_terms, term, trunc, t_out):
+    """The step outputs of envs ``idx`` that restart instead of stepping (the vector env's
+    next-step autoreset): reward 0, zero reward terms, neither flag, env time 0."""
+    for q in range(len(idx)):
+        i = idx[q]
+        reward[i] = 0.0
+        for j in range(reward_terms.shape[0]):
+            reward_terms[j, i] = 0.0
+        term[i] = False
+        trunc[i] = False
+        t_out[i] = 0.0
+
+
+@jit
 def termination_penalty(remaining_steps, dte, weights, limits):
     """The termination term of the reward: the position term at the limit for every remaining
     second of the episode, times ``weights[4]``."""

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from quad_env.core import BLOCK, env_step_kernel, reset_vehicle
+from quad_env.core import clear_step_outputs, env_step_kernel, reset_vehicle
 from quad_env.disturbance import KIND_GAUSSIAN, KIND_NONE
 from quad_env.scenarios import TaskDistribution
 from quad_env.trajectory import RandomEllipses, RandomFigureEights, RandomHelices, RandomSetpoints
@@ -244,37 +244,27 @@ reset_sampled_parallel = nb.njit(cache=True, error_model="numpy", parallel=True)
 PARALLEL_RESETS = 16
 
 
-@nb.njit(cache=True, error_model="numpy", parallel=True)
+@exact_jit
 def env_step_parallel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
                       cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
-                      obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch, autoreset, python_reset, gens, tc,
-                      code, ranges, cum, n_steps_task, sample_scratch):
+                      obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch, idx, gens, tc, code, ranges, cum,
+                      n_steps_task, sample_scratch):
     """One env step of N envs on numba's threads (vector envs from PARALLEL_MIN envs on), with
     the next-step autoresets in the same call: ``quad_env.core.env_step_kernel`` (its docstring
-    has the first arguments), then each env i with ``autoreset[i]`` and not ``python_reset[i]``
-    restarts with a task drawn from ``gens[i]`` (what ``reset_sampled`` does; the task coded by
-    ``tc, code, ranges, cum``, episodes of ``n_steps_task`` env steps) and reports reward 0, zero
-    reward terms, time 0 and neither flag.  The caller resets the other envs it wants restarted.
-    (The step is the core's kernel, compiled without numba's reference counting; this function
-    keeps it for the typed list.)"""
+    has the first arguments), then envs ``idx`` restart as ``reset_sampled`` restarts them (the
+    task coded by ``tc, code, ranges, cum``, episodes of ``n_steps_task`` env steps, env i drawing
+    from ``gens[i]``) and report what ``clear_step_outputs`` says.  Both run on numba's threads
+    (the kernels it calls are parallel); the step is the core's kernel, compiled without numba's
+    reference counting, which this function keeps for the typed list."""
     env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, base_gains, action, prev_action, mode,
                     cc, dt, n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, weights,
                     obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch)
-    n = x.shape[0]
-    waiting = 0
-    for i in range(n):
-        waiting += autoreset[i] and not python_reset[i]
-    if waiting == 0:
-        return
-    for b in nb.prange((n + BLOCK - 1) // BLOCK):  # (blocks of envs, as the step splits them)
-        for i in range(b * BLOCK, min(n, b * BLOCK + BLOCK)):
-            if autoreset[i] and not python_reset[i]:
-                sample_task(gens[i], tc, code, ranges, cum, i, x, coefs, terms, sample_scratch[i])
-                reset_vehicle(i, x, mem, refs, coefs, custom, n_sub, dt, base_gains, cc, u_hover, u_scale, obs_low,
-                              obs_high, obs, step, n_steps, n_steps_task, prev_action, acc, codes, reload)
-                reward[i] = 0.0
-                for j in range(reward_terms.shape[0]):
-                    reward_terms[j, i] = 0.0
-                term[i] = False
-                trunc[i] = False
-                t_out[i] = 0.0
+    if len(idx) >= PARALLEL_RESETS:
+        reset_sampled_parallel(idx, gens, tc, code, ranges, cum, n_steps_task, x, u_hover, coefs, reload, terms, step,
+                               n_steps, prev_action, acc, codes, sample_scratch, mem, refs, custom, n_sub, dt, base_gains,
+                               cc, u_scale, obs_low, obs_high, obs)
+    else:
+        reset_sampled(idx, gens, tc, code, ranges, cum, n_steps_task, x, u_hover, coefs, reload, terms, step, n_steps,
+                      prev_action, acc, codes, sample_scratch, mem, refs, custom, n_sub, dt, base_gains, cc, u_scale,
+                      obs_low, obs_high, obs)
+    clear_step_outputs(idx, reward, reward_terms, term, trunc, t_out)

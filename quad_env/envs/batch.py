@@ -19,6 +19,7 @@ from quad_env.core import (
     CODE_NAMES,
     OBS_SIZE,
     block_scratch,
+    clear_step_outputs,
     env_step_kernel,
     env_step_serial,
     episode_table,
@@ -46,8 +47,9 @@ _REASONS = np.array(_REASON_NAMES, dtype=f"<U{max(len(r) for r in [*_REASON_NAME
 
 
 class EnvBatch:
-    """N envs of one configuration.  ``generators`` (from PARALLEL_MIN envs on: required) gives the
-    envs' generators as the numba typed list the compiled resets read (see reset_envs)."""
+    """N envs of one configuration.  ``generators`` gives the envs' generators as the numba typed
+    list the compiled resets read (reset_envs, and step's autoresets); the vector env passes it,
+    and from PARALLEL_MIN envs on it is required."""
 
     def __init__(self, config: EnvConfig, n: int, generators: Callable[[], object] | None = None) -> None:
         self.cfg = config
@@ -166,9 +168,9 @@ class EnvBatch:
             grown[:, : self.terms.shape[1]] = self.terms
             self.terms = grown
 
-    def reset_envs(self, idx: np.ndarray, rngs: list[np.random.Generator], generators: Callable[[], object]) -> None:
+    def reset_envs(self, idx: np.ndarray, rngs: list[np.random.Generator]) -> None:
         """Reset envs ``idx`` (no options), env i drawing from ``rngs[i]``: in one compiled call for
-        the envs whose task the compiled sampler covers (quad_env.task_kernel; ``generators()``
+        the envs whose task the compiled sampler covers (quad_env.task_kernel; ``self.generators()``
         gives the generators as the typed list it reads), one by one in Python for the others.
         The two paths draw the same tasks."""
         cfg = self.cfg
@@ -184,7 +186,7 @@ class EnvBatch:
         n_steps = self._episode_steps(cfg.task.duration)
         self.scenarios[idx] = None  # (drawn into the arrays; not built as an object)
         kernel = reset_sampled_parallel if len(idx) >= PARALLEL_RESETS else reset_sampled
-        kernel(idx, generators(), tc.constants, tc.family_codes, tc.family_ranges, tc.cumulative_weights, n_steps, self.x,
+        kernel(idx, self.generators(), tc.constants, tc.family_codes, tc.family_ranges, tc.cumulative_weights, n_steps, self.x,
                self.u_hover, self.coefs, self.reload, self.terms, self.step_idx, self.n_steps, self.prev_action, self.acc,
                self.codes, self._sample_scratch, self.mem, self.refs, self.is_custom, cfg.decimation, cfg.dt, self.gains,
                self.cc, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
@@ -238,11 +240,12 @@ class EnvBatch:
         if self.parallel and len(resetting) and self.task_code is not None:
             # the same call restarts the resetting envs the compiled sampler covers
             tc = self.task_code
-            env_step_parallel(*args, autoreset, self.python_reset, self.generators(), tc.constants, tc.family_codes,
-                              tc.family_ranges, tc.cumulative_weights, self._episode_steps(cfg.task.duration),
-                              self._sample_scratch)
-            self.scenarios[resetting] = None  # (drawn into the arrays; not built as an object)
-            resetting = resetting[self.python_reset[resetting]]
+            slow = self.python_reset[resetting]
+            fast = resetting[~slow]
+            env_step_parallel(*args, fast, self.generators(), tc.constants, tc.family_codes, tc.family_ranges,
+                              tc.cumulative_weights, self._episode_steps(cfg.task.duration), self._sample_scratch)
+            self.scenarios[fast] = None  # (drawn into the arrays; not built as an object)
+            resetting = resetting[slow]
         elif self.parallel:
             env_step_kernel(*args)
         else:
@@ -261,12 +264,8 @@ class EnvBatch:
             terminated |= bad_action
             self.trunc[bad_action] = False
         if len(resetting):  # the resets the kernel did not do
-            self.reset_envs(resetting, rngs, self.generators)
-            self.reward[resetting] = 0.0
-            self.reward_terms[:, resetting] = 0.0
-            terminated[resetting] = False
-            self.trunc[resetting] = False
-            self.t[resetting] = 0.0
+            self.reset_envs(resetting, rngs)
+            clear_step_outputs(resetting, self.reward, self.reward_terms, terminated, self.trunc, self.t)
         return self.reward, terminated, self.trunc, self.reward_terms
 
     # reporting ---------------------------------------------------------------------------------

@@ -72,7 +72,7 @@ class QuadFLCVectorEnv(VectorEnv):
                 self._rngs[i], _ = seeding.np_random(s)
                 self._generator_list = None
         if options is None:  # (in one compiled call where the task allows: the same draws)
-            self._batch.reset_envs(np.arange(self.num_envs), self._rngs, self._generators)
+            self._batch.reset_envs(np.arange(self.num_envs), self._rngs)
         else:
             for i in range(self.num_envs):
                 self._batch.reset_env(i, self._rngs[i], options)
@@ -127,7 +127,7 @@ class QuadFLCVectorEnv(VectorEnv):
         return reward, terminated, truncated, terms, bad
 
     def _reset_many(self, idx: np.ndarray) -> None:
-        self._batch.reset_envs(idx, self._rngs, self._generators)
+        self._batch.reset_envs(idx, self._rngs)
 
     def close_extras(self, **kwargs: Any) -> None:
         self._template.close()
