@@ -29,20 +29,15 @@ class Row:
     passed: bool | None
 
 
-def _median_rate(fn, steps: int, repeats: int) -> float:
-    rates = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn(steps)
-        rates.append(steps / (time.perf_counter() - t0))
-    return float(np.median(rates))
-
-
 def _rate(fn, steps: int) -> tuple[float, float]:
     """(calls per second of wall time, seconds of CPU per call over all of the process's threads)."""
     c0, t0 = time.process_time(), time.perf_counter()
     fn(steps)
     return steps / (time.perf_counter() - t0), (time.process_time() - c0) / steps
+
+
+def _median_rate(fn, steps: int, repeats: int) -> float:
+    return float(np.median([_rate(fn, steps)[0] for _ in range(repeats)]))
 
 
 def single_env_runner(env_id: str, **kwargs):
