@@ -518,6 +518,13 @@ def rollout_kernel(x, mem, refs, p, terms, law, gains, cc, dt, n_steps, limits, 
 
 
 @jit
+def clip_action(action, i, j):
+    """Entry (i, j) of the env's action, finite, clipped to [-1, 1] (the kernel reads the caller's
+    array and never writes it)."""
+    return min(max(action[i, j], -1.0), 1.0)
+
+
+@jit
 def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, g0, action, prev_action, mode, cc, dt,
                n_sub, u_hover, u_scale, residual_scale, log_gain_range, limits, obs_low, obs_high, obs_lo, obs_hi, weights,
                obs, reward, reward_terms, codes, term, trunc, t_out, acc, scratch):
@@ -531,8 +538,6 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
     any_custom = False
     for k in range(nl):
         i = lo + k
-        for j in range(n_act):  # finite actions outside [-1, 1] are clipped (the caller owns this array)
-            action[i, j] = min(max(action[i, j], -1.0), 1.0)
         if custom[i]:
             any_custom = True
         elif step[i] > 0:  # (step 0's references were written at reset)
@@ -553,10 +558,11 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
         s[_at(R_N0, k)] = step[i] * n_sub
         if mode != MODE_DIRECT:  # prepare_block turns the action into gains or corrections
             for j in range(6):
-                s[_at(R_ACT + j, k)] = action[i, j]
+                s[_at(R_ACT + j, k)] = clip_action(action, i, j)
         else:
-            ud = (u_hover[0] + action[i, 0] * u_scale[0], u_hover[1] + action[i, 1] * u_scale[1],
-                  u_hover[2] + action[i, 2] * u_scale[2], u_hover[3] + action[i, 3] * u_scale[3])
+            a = (clip_action(action, i, 0), clip_action(action, i, 1), clip_action(action, i, 2), clip_action(action, i, 3))
+            ud = (u_hover[0] + a[0] * u_scale[0], u_hover[1] + a[1] * u_scale[1], u_hover[2] + a[2] * u_scale[2],
+                  u_hover[3] + a[3] * u_scale[3])
             for c in range(4):
                 s[_at(R_UD + c, k)] = ud[c]
             # the base cascade's desired angles, kept for the observation (its memory)
@@ -603,7 +609,7 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
         effort = min(effort, 1e6 * n_sub)
         da = 0.0
         for j in range(n_act):
-            d = action[i, j] - prev_action[i, j]
+            d = clip_action(action, i, j) - prev_action[i, j]
             da += d * d
         r_pos = -dt * weights[0] * scap
         r_yaw = -dt * weights[1] * spsi
@@ -627,7 +633,7 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
         acc[i, 5] += effort * dt
         acc[i, 6] = min(acc[i, 6], min_cos)
         for j in range(n_act):
-            prev_action[i, j] = action[i, j]
+            prev_action[i, j] = clip_action(action, i, j)
         step[i] += 1
         term[i] = code != CODE_OK
         trunc[i] = code == CODE_OK and step[i] >= n_steps[i]

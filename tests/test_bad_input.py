@@ -285,12 +285,34 @@ def test_out_of_range_finite_actions_are_clipped(control):
     for k in range(100):
         action = rng.normal(0.0, 0.3, n_act) * (1e6 if k % 10 == 0 else 3.0)
         action[k % n_act] = [1e300, -1e300, 2.0, -1.5][k % 4]
+        given = action.copy()
         out_wild = wild.step(action)
+        assert action.tobytes() == given.tobytes(), k  # the env reads the caller's array, never writes it
         out_tame = tame.step(np.clip(action, -1.0, 1.0))
         assert out_wild[0].tobytes() == out_tame[0].tobytes(), k
         assert out_wild[1:] == out_tame[1:], k
         if out_wild[2] or out_wild[3]:
             break
+
+
+@pytest.mark.parametrize("num_envs", [3, 300])  # the serial and the parallel kernel
+def test_vector_env_clips_actions_without_writing_the_callers_array(num_envs):
+    rng = np.random.default_rng(1)
+    wild = QuadFLCVectorEnv(num_envs=num_envs, scenario="paper-helix")
+    tame = QuadFLCVectorEnv(num_envs=num_envs, scenario="paper-helix")
+    wild.reset(seed=0)
+    tame.reset(seed=0)
+    for k in range(5):
+        actions = rng.normal(0.0, 3.0, (num_envs, 6))
+        actions[:, k] = 1e300
+        given = actions.copy()
+        if k % 2:  # a read-only array is accepted too
+            actions.flags.writeable = False
+        out_wild = wild.step(actions)
+        assert actions.tobytes() == given.tobytes(), k
+        out_tame = tame.step(np.clip(given, -1.0, 1.0))
+        for a, b in zip(out_wild[:4], out_tame[:4]):
+            assert a.tobytes() == b.tobytes(), k
 
 
 def test_step_before_reset_raises():

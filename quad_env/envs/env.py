@@ -248,13 +248,17 @@ class QuadFLCEnv(gym.Env):
 
 def validate_actions(actions, config: EnvConfig, argument: str, num_envs: int | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """Shape check and the non-finite policy.  ``num_envs`` None: one env's action, shape (A,) (or
-    (1, A)); else a batch of shape (num_envs, A).  Returns (a float64 copy (N, A), which the core
-    clips to [-1, 1] in place, mask of non-finite rows or None)."""
+    (1, A)); else a batch of shape (num_envs, A).  Returns (the actions as float64 (N, A), mask of
+    non-finite rows or None).  The core clips the actions to [-1, 1] as it reads them and never
+    writes them, so a C-ordered, aligned, writeable float64 array is passed on as it is, not
+    copied (a read-only one is copied: the kernel is compiled for writeable arrays)."""
     n_act = config.action_size
     try:
-        actions = np.array(actions, dtype=np.float64, order="C")  # a copy: the core clips it in place
+        actions = np.asarray(actions, dtype=np.float64, order="C")
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{argument} must be an array of numbers, got {type(actions).__name__} {actions!r}") from exc
+    if not (actions.flags.writeable and actions.flags.aligned):
+        actions = actions.copy()
     expected = (n_act,) if num_envs is None else (num_envs, n_act)
     # no reshaping of other shapes: a (2, 3) array is not a (6,) action
     if not (actions.shape == expected or (num_envs is None and actions.shape == (1, n_act))):
