@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import types
+
 import llvmlite.binding as llvm
 import numba as nb
 
@@ -64,3 +66,14 @@ CORE_OPTIONS = {"cache": True, "fastmath": FASTMATH, "error_model": "numpy", "_n
 jit = nb.njit(**CORE_OPTIONS)
 #: the same, with ``prange`` loops run on numba's thread pool
 parallel_jit = nb.njit(parallel=True, **CORE_OPTIONS)
+
+
+def renamed(f, name: str, doc: str):
+    """The Python function ``f`` under another name, to compile it a second way (serial and
+    parallel).  numba keys its on-disk cache by a function's module, qualified name and first
+    line, not by its compile options: two variants of one function under one name share a cache
+    entry, and each process loads whichever variant was compiled first, for both."""
+    twin = types.FunctionType(f.__code__, f.__globals__, name, f.__defaults__, f.__closure__)
+    twin.__qualname__ = name
+    twin.__doc__ = doc
+    return twin

@@ -13,11 +13,11 @@ floating-point times.
 from __future__ import annotations
 
 import math
-import types
 
 import numba as nb
 import numpy as np
 
+from quad_env._jit import renamed
 from quad_env.cascade import (
     _ONES6,
     _ZEROS6,
@@ -741,10 +741,7 @@ def _serial_twin(kernel, name: str):
     """The same Python function compiled without ``parallel`` (prange runs as range), under its
     own name so that numba caches the two variants apart: one source, two kernels."""
     f = kernel.py_func
-    twin = types.FunctionType(f.__code__, f.__globals__, name, f.__defaults__, f.__closure__)
-    twin.__qualname__ = name
-    twin.__doc__ = f"{f.__name__} on one thread (for small batches)."
-    return jit(twin)
+    return jit(renamed(f, name, f"{f.__name__} on one thread (for small batches)."))
 
 
 env_step_serial = _serial_twin(env_step_kernel, "env_step_serial")

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from quad_env._jit import renamed
 from quad_env.core import clear_step_outputs, env_step_kernel, reset_vehicle
 from quad_env.disturbance import KIND_GAUSSIAN, KIND_NONE
 from quad_env.scenarios import TaskDistribution
@@ -238,7 +239,9 @@ def _reset_sampled(idx, gens, tc, code, ranges, cum, n_steps_task, x, u_hover, c
 
 
 reset_sampled = exact_jit(_reset_sampled)
-reset_sampled_parallel = nb.njit(cache=True, error_model="numpy", parallel=True)(_reset_sampled)
+#: (under its own name, so that numba caches it apart from reset_sampled: see quad_env._jit.renamed)
+reset_sampled_parallel = nb.njit(cache=True, error_model="numpy", parallel=True)(
+    renamed(_reset_sampled, "reset_sampled_parallel", "_reset_sampled on numba's threads."))
 #: from this many envs on, EnvBatch.reset_envs uses reset_sampled_parallel (a few microseconds
 #: of thread wake-up, against about 2 us per env reset)
 PARALLEL_RESETS = 16

@@ -27,3 +27,27 @@ def test_user_settings_and_an_existing_target_are_left_alone(monkeypatch):
     monkeypatch.setattr(config, "CPU_NAME", None)
     _jit._use_full_vector_width()
     assert config.CPU_FEATURES is None
+
+
+def test_every_compiled_function_has_its_own_cache_entry():
+    """numba keys its on-disk cache by module, name and first line, not by compile options: two
+    dispatchers with one cache index (a serial and a parallel variant of one function under one
+    name) would load each other's machine code, whichever was compiled first (see _jit.renamed)."""
+    import importlib
+    import pkgutil
+
+    from numba.core.registry import CPUDispatcher
+
+    import quad_env
+
+    owners: dict[str, str] = {}
+    for info in pkgutil.walk_packages(quad_env.__path__, "quad_env."):
+        module = importlib.import_module(info.name)
+        for name, value in vars(module).items():
+            if isinstance(value, CPUDispatcher) and value.__module__ == module.__name__ and value._cache._enabled:
+                index = value._cache._cache_file._index_path
+                owner = f"{module.__name__}.{name}"
+                assert owners.setdefault(index, owner) == owner, f"{owner} and {owners[index]} share the cache entry {index}"
+    names = set(owners.values())
+    assert {"quad_env.task_kernel.reset_sampled", "quad_env.task_kernel.reset_sampled_parallel",
+            "quad_env.core.env_step_kernel", "quad_env.core.env_step_serial"} <= names
