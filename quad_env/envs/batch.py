@@ -216,12 +216,13 @@ class EnvBatch:
     def step(self, action: np.ndarray, bad_action: np.ndarray | None = None, autoreset: np.ndarray | None = None,
              rngs: list[np.random.Generator] | None = None):
         """Advance all envs.  ``action`` (N, A) is finite; the kernel clips it to [-1, 1] as it
-        reads it, and does not write it; ``bad_action`` marks envs whose action was non-finite (they do not move and
-        terminate).  ``autoreset`` (N,) marks envs to restart instead (the vector env's next-step
-        autoreset: they ended last step; env i draws from ``rngs[i]``): their action is ignored and
-        they report their first observation, reward 0, zero reward terms, time 0 and neither
-        flag.  Returns (reward, terminated, truncated, reward terms (5, N) in REWARD_TERMS order);
-        the batch writes these arrays again at the next step (see new_outputs)."""
+        reads it and never writes it.  ``bad_action`` marks envs whose action was non-finite (they
+        do not move and terminate).  ``autoreset`` (N,) marks envs to restart instead (the vector
+        env's next-step autoreset: they ended last step; env i draws from ``rngs[i]``): their
+        action is ignored and they report their first observation, reward 0, zero reward terms,
+        time 0 and neither flag.  Returns (reward, terminated, truncated, reward terms (5, N) in
+        REWARD_TERMS order); the batch writes these arrays again at the next step (see
+        new_outputs)."""
         cfg = self.cfg
         if self._custom_idx:
             self._fill_custom_refs()
