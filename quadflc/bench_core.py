@@ -104,9 +104,8 @@ class EnvBench:
         self.reset()
         total = cpu = 0.0
         for _ in range(self.steps):
-            a = self.action.copy()  # the core clips actions in place
             c0, t0 = time.process_time(), time.perf_counter()
-            self.batch.step(a)
+            self.batch.step(self.action)  # (the core reads the actions, never writes them)
             total += time.perf_counter() - t0
             cpu += time.process_time() - c0
         self.cpu_time = cpu
