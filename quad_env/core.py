@@ -608,9 +608,11 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
                 effort = 1e6 * n_sub
         effort = min(effort, 1e6 * n_sub)
         da = 0.0
-        for j in range(n_act):
-            d = clip_action(action, i, j) - prev_action[i, j]
+        for j in range(n_act):  # the smoothness term; the action becomes the previous one
+            aj = clip_action(action, i, j)
+            d = aj - prev_action[i, j]
             da += d * d
+            prev_action[i, j] = aj
         r_pos = -dt * weights[0] * scap
         r_yaw = -dt * weights[1] * spsi
         r_eff = -dt * weights[2] * effort
@@ -632,8 +634,6 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
         acc[i, 4] += sabs * dt
         acc[i, 5] += effort * dt
         acc[i, 6] = min(acc[i, 6], min_cos)
-        for j in range(n_act):
-            prev_action[i, j] = clip_action(action, i, j)
         step[i] += 1
         term[i] = code != CODE_OK
         trunc[i] = code == CODE_OK and step[i] >= n_steps[i]
