@@ -56,6 +56,8 @@ STATE_BOUND = 1e6
 #: Cap of the normalised effort |u_n|^2 of one dt in the reward and the metrics (u_n =
 #: (U_cmd - U_hover) / u_scale: ten times the scale on every input; direct mode never exceeds 4).
 EFFORT_CAP = 100.0
+#: Cap of the spin term |(dphi, dtheta, dpsi)|^2 of one dt in the reward ((rad/s)^2: 10 rad/s)
+SPIN_CAP = 100.0
 
 
 def default_u_scale() -> np.ndarray:
@@ -99,7 +101,8 @@ R_D = 168  # 12 rows: the disturbance at the first two RK4 stage times (the thir
 R_LIVE = 180  # 1 row: 1.0 while the vehicle is within its limits in this env step, then 0.0 (frozen)
 R_CODE = 181  # 1 row: the termination code of the substep at which it left them (CODE_OK: none)
 R_FLOWN = 182  # 1 row: the substeps of this env step flown within the limits
-ROWS = 183
+R_TILT = 183  # 2 rows: the tilt and spin sums of substep_lane
+ROWS = 185
 #: 23 rows: the observation, written after the env step's last substep over rows that only the
 #: substeps read (R_ACT to R_D), which the next env step rewrites before reading them
 R_OBS = R_ACT
@@ -181,7 +184,8 @@ def substep_lane(law, s, k, dt, cc, u_hover, u_scale, max_tilt, cap2):
     more.  Each substep flown within the limits adds to the lane's sums, each taken at the end of
     the substep (so that rewards and metrics do not depend on the decimation): normalised effort
     ``min(|(U - U_hover) / u_scale|^2, EFFORT_CAP)``, e_x^2, e_y^2, e_z^2, e_psi^2, |e_pos|^2,
-    |e_pos|, the smallest cos(tilt) = cos(phi) cos(theta), and one to R_FLOWN."""
+    |e_pos|, the smallest cos(tilt) = cos(phi) cos(theta), one to R_FLOWN, and in R_TILT
+    phi^2 + theta^2 and ``min(dphi^2 + dtheta^2 + dpsi^2, SPIN_CAP)``."""
     xs = _r12(s, R_X, k)
     ua = _r4(s, R_X + 12, k)
     tr = _r6(s, R_TR, k)
@@ -243,6 +247,8 @@ def substep_lane(law, s, k, dt, cc, u_hover, u_scale, max_tilt, cap2):
     s[_at(R_SUM + 5, k)] += ep2 if flown else 0.0
     s[_at(R_SUM + 6, k)] += math.sqrt(ep2) if flown else 0.0
     s[_at(R_SUM + 7, k)] = min(s[_at(R_SUM + 7, k)], trn[1] * trn[3]) if flown else s[_at(R_SUM + 7, k)]
+    s[_at(R_TILT, k)] += xn[0] * xn[0] + xn[2] * xn[2] if flown else 0.0
+    s[_at(R_TILT + 1, k)] += min(xn[1] * xn[1] + xn[3] * xn[3] + xn[5] * xn[5], SPIN_CAP) if flown else 0.0
 
 
 @jit
@@ -331,6 +337,8 @@ def start_sums(s, k):
     for c in range(N_SUMS):
         s[_at(R_SUM + c, k)] = 0.0
     s[_at(R_SUM + 7, k)] = 1.0
+    s[_at(R_TILT, k)] = 0.0
+    s[_at(R_TILT + 1, k)] = 0.0
     s[_at(R_LIVE, k)] = 1.0
     s[_at(R_CODE, k)] = 0.0
     s[_at(R_FLOWN, k)] = 0.0
@@ -682,6 +690,8 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
         r_yaw = -dt * weights[1] * spsi
         r_eff = -dt * weights[2] * effort
         r_smooth = -dte * weights[3] * da
+        r_tilt = -dt * weights[5] * s[_at(R_TILT, k)]
+        r_spin = -dt * weights[6] * s[_at(R_TILT + 1, k)]
         r_term = 0.0
         if code != CODE_OK:  # every dt from the one that left the limits to the episode's end is charged
             charged = n_steps[i] * n_sub - (step[i] * n_sub + flown)
@@ -692,7 +702,9 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
         reward_terms[2, i] = r_eff
         reward_terms[3, i] = r_smooth
         reward_terms[4, i] = r_term
-        reward[i] = r_pos + r_yaw + r_eff + r_smooth + r_term
+        reward_terms[5, i] = r_tilt
+        reward_terms[6, i] = r_spin
+        reward[i] = r_pos + r_yaw + r_eff + r_smooth + r_term + r_tilt + r_spin
         # episode metrics, at the dt resolution
         acc[i, 0] += sx * dt
         acc[i, 1] += sy * dt
@@ -818,9 +830,9 @@ def env_step_kernel(x, mem, step, n_steps, coefs, custom, refs, p, reload, terms
     the step: filled by the caller where ``custom[i]`` (for step 0, by ``reset_vehicle``);
     otherwise evaluated here from the coefficients, and only ``refs[i, 0]`` (the start of the
     step) and ``refs[i, n_sub]`` (its end) are written.  ``base_gains`` (1, 6, 3); ``weights``
-    = (position, yaw, effort, smoothness, termination); ``rates`` (6,) the "rates" mode's rate
+    = (position, yaw, effort, smoothness, termination, tilt, spin); ``rates`` (6,) the "rates" mode's rate
     scales (rad/s) and rate-loop gains (see rate_command).  Writes observations (N, OBS_SIZE),
-    rewards (N,) and their five terms (5, N), termination codes (N,) and flags (N,), the
+    rewards (N,) and their seven terms (7, N), termination codes (N,) and flags (N,), the
     time-limit flags (N,) and the env time after the step (N,) (``step`` is advanced here), and
     accumulates the episode sums in ``acc`` (N, ACC_SIZE) (see episode_table; reset_vehicle starts
     them).  The limits are checked after every dt (substep_lane): a vehicle that leaves them stops
@@ -846,8 +858,79 @@ def _serial_twin(kernel, name: str):
     return jit(renamed(f, name, f"{f.__name__} on one thread (for small batches)."))
 
 
+@jit
+def _clip(v, high):
+    return min(max(v, -high), high)
+
+
+@jit
+def _ref_axis(n, coefs, i, a, t):
+    """Axis a of vehicle i's SineSum reference at time t (its value)."""
+    v, _ = _axis(n, coefs[i, a, 0], coefs[i, a, 1], coefs[i, a, 2], coefs[i, a, 3], coefs[i, a, 4], coefs[i, a, 5],
+                 coefs[i, a, 6], coefs[i, a, 7], coefs[i, a, 8], coefs[i, a, 9], coefs[i, a, 10], t)
+    return v
+
+
+@jit
+def extend_row(i, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, last_action, high, obs):
+    """The appended observation entries of env i (quad_env.envs.config.ObservationFeatures), from
+    column OBS_SIZE on, clipped to +-``high`` (one bound per appended entry): after the step
+    kernel or a reset has written the paper's entries of ``obs``, from the state ``x`` (N, 16),
+    the env-step index ``step`` (the observation's time is ``step n_sub dt``), the trajectory
+    coefficients and the previous actions.  The lookahead entries of envs flying a user
+    trajectory (``custom[i]``) are left to the caller."""
+    c = OBS_SIZE
+    sp, cp = sincos(x[i, 4])
+    if heading:
+        for k in range(2):
+            ex, ey = obs[i, 3 * k], obs[i, 3 * k + 1]
+            obs[i, c] = _clip(cp * ex + sp * ey, high[c - OBS_SIZE])
+            obs[i, c + 1] = _clip(cp * ey - sp * ex, high[c + 1 - OBS_SIZE])
+            obs[i, c + 2] = _clip(obs[i, 3 * k + 2], high[c + 2 - OBS_SIZE])
+            c += 3
+    if rotation:
+        sf, cf = sincos(x[i, 0])
+        st, ct = sincos(x[i, 2])
+        obs[i, c + 0] = ct * cp
+        obs[i, c + 1] = sf * st * cp - cf * sp
+        obs[i, c + 2] = cf * st * cp + sf * sp
+        obs[i, c + 3] = ct * sp
+        obs[i, c + 4] = sf * st * sp + cf * cp
+        obs[i, c + 5] = cf * st * sp - sf * cp
+        obs[i, c + 6] = -st
+        obs[i, c + 7] = sf * ct
+        obs[i, c + 8] = cf * ct
+        c += 9
+    if not custom[i]:
+        n = sine_count(coefs, i)
+        t0 = step[i] * n_sub * dt
+        for h in range(lookahead.shape[0]):
+            t = t0 + lookahead[h]
+            dx = _ref_axis(n, coefs, i, 0, t) - x[i, 6]
+            dy = _ref_axis(n, coefs, i, 1, t) - x[i, 8]
+            dz = _ref_axis(n, coefs, i, 2, t) - x[i, 10]
+            j = c + 3 * h
+            obs[i, j] = _clip(cp * dx + sp * dy, high[j - OBS_SIZE])
+            obs[i, j + 1] = _clip(cp * dy - sp * dx, high[j + 1 - OBS_SIZE])
+            obs[i, j + 2] = _clip(dz, high[j + 2 - OBS_SIZE])
+    c += 3 * lookahead.shape[0]
+    if last_action:
+        for k in range(prev_action.shape[1]):
+            obs[i, c + k] = prev_action[i, k]
+
+
+@parallel_jit
+def extend_observation(idx, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, last_action,
+                       high, obs):
+    """extend_row of the envs ``idx``, on numba's threads."""
+    for k in nb.prange(idx.shape[0]):
+        extend_row(idx[k], x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, last_action,
+                   high, obs)
+
+
 env_step_serial = _serial_twin(env_step_kernel, "env_step_serial")
 rollout_serial = _serial_twin(rollout_kernel, "rollout_serial")
+extend_observation_serial = _serial_twin(extend_observation, "extend_observation_serial")
 
 
 @jit

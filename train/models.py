@@ -170,10 +170,6 @@ def check_metadata(meta: dict[str, Any], path: Path, mode: str | None) -> None:
     if mode is not None and meta.get("mode") != mode:
         raise ValueError(f"{path} is a {meta.get('mode')!r}-mode model; it cannot drive a {mode!r}-mode env "
                          f"(its actions mean {meta.get('mode')} commands). Load it with mode={meta.get('mode')!r}.")
-    if meta.get("observation_size") != OBS_SIZE:
-        raise ValueError(f"{path} was trained on observations of size {meta.get('observation_size')}, but QuadFLC-v0 "
-                         f"observations have size {OBS_SIZE} in this version (quadflc {quadflc_version()}; the model "
-                         f"is from quadflc {meta.get('quadflc_version')}); retrain it.")
     expected_actions = 4 if meta.get("mode") in ("direct", "rates") else 6
     if meta.get("action_size") != expected_actions:
         raise ValueError(f"{path}: a {meta.get('mode')!r}-mode model must have {expected_actions} actions, "
@@ -185,14 +181,22 @@ def check_metadata(meta: dict[str, Any], path: Path, mode: str | None) -> None:
     except ValueError as exc:
         raise ValueError(f"{path}: metadata {exc}") from None
     check_env_kwargs(meta["mode"], meta.get("env_kwargs", {}), f"{path} metadata")
+    try:
+        size = model_env_config(meta).observation_size
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: metadata env_kwargs: {exc}") from None
+    if meta.get("observation_size") != size:
+        raise ValueError(f"{path} was trained on observations of size {meta.get('observation_size')}, but QuadFLC-v0 "
+                         f"observations with its env kwargs have size {size} in this version (quadflc {quadflc_version()}; "
+                         f"the model is from quadflc {meta.get('quadflc_version')}); retrain it.")
     if "obs_normalization" not in meta:
         raise ValueError(f"{path}: metadata has no 'obs_normalization' (the VecNormalize observation statistics, "
                          "or null for a model trained on raw observations)")
-    check_obs_stats(meta["obs_normalization"], path)
+    check_obs_stats(meta["obs_normalization"], path, size)
 
 
-def check_obs_stats(stats: Any, path: Path) -> None:
-    """``obs_normalization`` is null or {mean, var (OBS_SIZE finite numbers, var >= 0), count,
+def check_obs_stats(stats: Any, path: Path, size: int = OBS_SIZE) -> None:
+    """``obs_normalization`` is null or {mean, var (``size`` finite numbers, var >= 0), count,
     clip_obs > 0, epsilon > 0}."""
     if stats is None:
         return
@@ -202,8 +206,8 @@ def check_obs_stats(stats: Any, path: Path) -> None:
                          f"got {sorted(stats) if isinstance(stats, dict) else stats!r}")
     for key in ("mean", "var"):
         v = stats[key]
-        if not (isinstance(v, list) and len(v) == OBS_SIZE and all(_is_finite_number(x) for x in v)):
-            raise ValueError(f"{path}: metadata obs_normalization.{key} must be {OBS_SIZE} finite numbers, got {v!r}")
+        if not (isinstance(v, list) and len(v) == size and all(_is_finite_number(x) for x in v)):
+            raise ValueError(f"{path}: metadata obs_normalization.{key} must be {size} finite numbers, got {v!r}")
     if min(stats["var"]) < 0:
         raise ValueError(f"{path}: metadata obs_normalization.var must be >= 0, got {min(stats['var'])!r}")
     for key in ("count", "clip_obs", "epsilon"):
@@ -281,7 +285,7 @@ def env_settings(config) -> dict[str, Any]:
     return {"control": config.control, "dt": config.dt, "decimation": config.decimation, "gain_range": config.gain_range,
             "residual_scale": config.residual_scale, "base_gains": config.base_gains,
             "membership_reading": config.cascade.membership_scale, "thrust_floor": config.cascade.thrust_floor,
-            "u_scale": config.u_scale}
+            "u_scale": config.u_scale, "observation": config.observation}
 
 
 def _short(value: Any) -> str:
@@ -332,7 +336,7 @@ def build_ppo(meta: dict[str, Any], data: dict[str, Any], device: str = "cpu"):
 
     if data.get("use_sde"):
         raise ValueError("models trained with gSDE (use_sde) are not supported")
-    low, high = observation_bounds()
+    low, high = observation_bounds(model_env_config(meta))
     model = PPO(ActorCriticPolicy, env=None, device=device, _init_setup_model=False)
     for key, kind in SB3_DATA_FIELDS.items():
         value = data.get(key)

@@ -119,6 +119,9 @@ class TrainingCallback(BaseCallback):
         self.last_eval = state.get("last_eval", 0)
         self.best_ise = state.get("best_ise", float("inf"))
         self.history: list[dict[str, Any]] = state.get("history", [])
+        # training wall time (s) before this session (a resumed run goes on from its checkpoint's)
+        self.elapsed_before = float(state.get("elapsed_s", 0.0))
+        self.session_start = time.perf_counter()
         # the paper FLC on the same episodes: the reference line of eval/ise_position_mean
         flc = Contender("flc-paper", {"control": "gains"}, lambda env: ZeroPolicy())
         self.flc_ise = state.get("flc_ise") or (summarize(evaluate(flc, self.episodes, self.eval_env_kwargs))["ise_position_mean"]
@@ -126,7 +129,14 @@ class TrainingCallback(BaseCallback):
 
     def state(self) -> dict[str, Any]:
         return {"last_checkpoint": self.last_checkpoint, "last_eval": self.last_eval, "best_ise": self.best_ise,
-                "history": list(self.history), "flc_ise": self.flc_ise}
+                "history": list(self.history), "flc_ise": self.flc_ise, "elapsed_s": self.elapsed()}
+
+    def elapsed(self) -> float:
+        """Training wall time so far (s), over all sessions of the run."""
+        return self.elapsed_before + time.perf_counter() - self.session_start
+
+    def _on_training_start(self) -> None:
+        self.session_start = time.perf_counter()
 
     def _on_step(self) -> bool:
         return True
@@ -167,7 +177,8 @@ class TrainingCallback(BaseCallback):
         if score < self.best_ise:
             self.best_ise = score
             save_model(self.model, self.run_dir / "best_model.zip", mode=self.config.mode, env_kwargs=self.hp["env"],
-                       vec_normalize=self.model.get_vec_normalize_env(), seed=self.config.seed, evaluation=row)
+                       vec_normalize=self.model.get_vec_normalize_env(), seed=self.config.seed, evaluation=row,
+                       wall_time_s=round(self.elapsed(), 1))
         return row
 
 
@@ -482,6 +493,6 @@ def _learn(model: PPO, config: TrainConfig, hp: dict[str, Any], callback: Traini
         raise TrainingInterrupted(final) from None
     evaluation = callback.run_evaluation() if config.eval_episodes and steps > 0 else None
     save_model(model, final, mode=config.mode, env_kwargs=hp["env"], vec_normalize=model.get_vec_normalize_env(),
-               seed=config.seed, evaluation=evaluation, wall_time_s=round(time.perf_counter() - t0, 1))
+               seed=config.seed, evaluation=evaluation, wall_time_s=round(callback.elapsed(), 1))
     update_last_session(run_dir, wall_time_s=round(time.perf_counter() - t0, 1), finished_at=int(model.num_timesteps))
     return final

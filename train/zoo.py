@@ -195,8 +195,9 @@ def read_vecnormalize(path: Path) -> dict[str, Any]:
     if not isinstance(rms, dict) or not {"mean", "var", "count"} <= set(rms):
         raise ValueError(f"{path}: its obs_rms has no mean, var and count")
     mean, var = np.asarray(rms["mean"], dtype=np.float64), np.asarray(rms["var"], dtype=np.float64)
-    if mean.shape != (OBS_SIZE,) or var.shape != (OBS_SIZE,):
-        raise ValueError(f"{path}: observation statistics of shape {mean.shape}; QuadFLC-v0 observations have {OBS_SIZE} entries")
+    if mean.ndim != 1 or var.shape != mean.shape:
+        # (their size against the env's observation is checked with the model's metadata)
+        raise ValueError(f"{path}: observation statistics of shapes {mean.shape} and {var.shape}; QuadFLC-v0 observations are vectors")
     return {"mean": mean.tolist(), "var": var.tolist(), "count": float(rms["count"]),
             "clip_obs": float(state["clip_obs"]), "epsilon": float(state["epsilon"])}
 

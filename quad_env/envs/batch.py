@@ -21,12 +21,15 @@ from quad_env.core import (
     CODE_NAMES,
     EFFORT_CAP,
     OBS_SIZE,
+    SPIN_CAP,
     TRACE_SIZE,
     block_scratch,
     clear_step_outputs,
     env_step_kernel,
     env_step_serial,
     episode_table,
+    extend_observation,
+    extend_observation_serial,
     observe,
     reset_vehicle,
     termination_penalty,
@@ -40,7 +43,8 @@ from quad_env.task_kernel import PARALLEL_RESETS, TaskCode, env_step_parallel, r
 from quad_env.trajectory import AXIS_COEFFS, SineSum, check_trajectory, reference_table
 
 NONFINITE_ACTION_REASON = "non_finite_action"
-REWARD_TERMS = ("reward_position", "reward_yaw", "reward_effort", "reward_smoothness", "reward_termination")
+REWARD_TERMS = ("reward_position", "reward_yaw", "reward_effort", "reward_smoothness", "reward_termination", "reward_tilt",
+                "reward_spin")
 #: episode metrics reported at the end of each episode (see QuadFLCEnv's docstring and
 #: quad_env.core.episode_table); ``ise_position`` and ``rmse_position`` charge a failure
 EPISODE_METRICS = ("ise_x", "ise_y", "ise_z", "ise_psi", "ise_position", "ise_position_flown", "iae_position",
@@ -75,7 +79,7 @@ class EnvBatch:
         self.python_reset = np.zeros(n, dtype=np.bool_)
         self.refs = np.zeros((n, d + 1, 8))
         self.prev_action = np.zeros((n, config.action_size))
-        self.obs = np.zeros((n, OBS_SIZE))
+        self.obs = np.zeros((n, config.observation_size))
         self.codes = np.zeros(n, dtype=np.int64)
         self.trunc = np.zeros(n, dtype=np.bool_)
         self.term = np.zeros(n, dtype=np.bool_)
@@ -92,12 +96,18 @@ class EnvBatch:
         self.u_hover = config.u_hover
         self.limits = config.limits
         self.max_steps: int | None = None  # an outer cap on episode length (env steps)
-        self.obs_low, self.obs_high = observation_bounds()
+        self.obs_low, self.obs_high = observation_bounds()  # (the paper's entries, which the kernels write)
+        # the appended entries (config.observation: quad_env.envs.config.ObservationFeatures)
+        features = config.observation
+        self.extended = config.observation_size > OBS_SIZE
+        self._extension = (features.heading_frame, features.rotation_matrix, np.array(features.lookahead, dtype=np.float64),
+                           features.last_action, features.high(config.action_size))
+        self._all = np.arange(n, dtype=np.int64)
         self.gains = np.ascontiguousarray(config.base_gains[None])  # (1, 6, 3): one gain set for all envs
         self._custom_idx: list[int] = []
         self.is_custom = np.zeros(n, dtype=np.bool_)
         w = config.reward_weights
-        self.weights = np.array([w.position, w.yaw, w.effort, w.smoothness, w.termination])
+        self.weights = np.array([w.position, w.yaw, w.effort, w.smoothness, w.termination, w.tilt, w.spin])
         self.rates = config.rate_params
         self.reward = np.zeros(n)
         self.reward_terms = np.zeros((len(REWARD_TERMS), n))
@@ -150,6 +160,8 @@ class EnvBatch:
                       self.cc, self.u_hover, cfg.u_scale, self.obs_low, self.obs_high, self.obs, self.step_idx,
                       self.n_steps, self._episode_steps(scenario.duration), self.prev_action, self.acc, self.codes,
                       self.reload)
+        if self.extended:
+            self.extend_obs(np.array([i], dtype=np.int64))
 
     def _episode_steps(self, duration: float) -> int:
         """Env steps of an episode of ``duration`` s (at least one; capped by max_steps)."""
@@ -185,6 +197,27 @@ class EnvBatch:
                self.u_hover, self.coefs, self.reload, self.terms, self.step_idx, self.n_steps, self.prev_action, self.acc,
                self.codes, self._sample_scratch, self.mem, self.refs, self.is_custom, cfg.decimation, cfg.dt, self.gains,
                self.cc, cfg.u_scale, self.obs_low, self.obs_high, self.obs)
+        if self.extended:
+            self.extend_obs(idx)
+
+    def extend_obs(self, idx: np.ndarray) -> None:
+        """The appended observation entries (config.observation) of envs ``idx``, after their
+        paper entries are written: in the compiled core (quad_env.core.extend_row), and here the
+        lookahead of envs flying a user trajectory."""
+        cfg = self.cfg
+        heading, rotation, lookahead, last_action, high = self._extension
+        kernel = extend_observation if len(idx) >= PARALLEL_MIN else extend_observation_serial
+        kernel(idx, self.x, self.step_idx, cfg.decimation, cfg.dt, self.coefs, self.is_custom, self.prev_action, heading, rotation,
+               lookahead, last_action, high, self.obs)
+        if len(lookahead) and self._custom_idx:
+            c = OBS_SIZE + 6 * heading + 9 * rotation
+            for i in set(self._custom_idx).intersection(np.asarray(idx).tolist()):
+                ref = reference_table(self.custom[i], self.step_idx[i] * cfg.decimation * cfg.dt + lookahead)[:, :3]
+                d = ref - self.x[i, [6, 8, 10]]
+                sp, cp = math.sin(self.x[i, 4]), math.cos(self.x[i, 4])
+                rel = np.stack([cp * d[:, 0] + sp * d[:, 1], cp * d[:, 1] - sp * d[:, 0], d[:, 2]], axis=1).ravel()
+                bound = high[c - OBS_SIZE: c - OBS_SIZE + len(rel)]
+                self.obs[i, c: c + len(rel)] = np.clip(rel, -bound, bound)
 
     # step --------------------------------------------------------------------------------------
     def _fill_custom_refs(self) -> None:
@@ -215,7 +248,7 @@ class EnvBatch:
         do not move and terminate).  ``autoreset`` (N,) marks envs to restart instead (the vector
         env's next-step autoreset: they ended last step; env i draws from ``rngs[i]``): their
         action is ignored and they report their first observation, reward 0, zero reward terms,
-        time 0 and neither flag.  Returns (reward, terminated, truncated, reward terms (5, N) in
+        time 0 and neither flag.  Returns (reward, terminated, truncated, reward terms (7, N) in
         REWARD_TERMS order); the batch writes these arrays again at the next step (see
         new_outputs)."""
         cfg = self.cfg
@@ -264,6 +297,8 @@ class EnvBatch:
         if len(resetting):  # the resets the kernel did not do
             self.reset_envs(resetting, rngs)
             clear_step_outputs(resetting, self.reward, self.reward_terms, terminated, self.trunc, self.t)
+        if self.extended:
+            self.extend_obs(self._all)
         return self.reward, terminated, self.trunc, self.reward_terms
 
     def record_substeps(self, on: bool = True) -> None:
@@ -306,18 +341,22 @@ class EnvBatch:
 def reward_lower_bound(config: EnvConfig, episode_duration: float) -> float:
     """The lowest reward one env step can return, for an episode of ``episode_duration`` s: every
     dt of the step at its caps (position error at ``max_position_error``, yaw error pi, effort
-    EFFORT_CAP, the action jumping from -1 to +1 in every entry) plus the termination charge of
+    EFFORT_CAP, roll and pitch at ``max_tilt``, spin SPIN_CAP, the action jumping from -1 to +1 in every entry) plus the termination charge of
     the whole episode.  Rewards are never positive; the bound holds by construction (each term is
     capped in the kernel, the limits are checked after every dt)."""
     w = config.reward_weights
     e2 = config.max_position_error**2
-    per_dt = w.position * e2 + w.yaw * math.pi**2 + w.effort * EFFORT_CAP
+    per_dt = (w.position * e2 + w.yaw * math.pi**2 + w.effort * EFFORT_CAP + w.tilt * 2.0 * config.max_tilt**2
+              + w.spin * SPIN_CAP)
     return -(config.dt_env * (per_dt + w.smoothness * 4.0 * config.action_size) + w.termination * w.position * e2 * episode_duration)
 
 
-def observation_bounds() -> tuple[np.ndarray, np.ndarray]:
-    """Finite bounds of each observation entry (the env's table); observations are clipped to them."""
+def observation_bounds(config: EnvConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Finite bounds of each observation entry (the env's table) of an env of ``config`` (None:
+    the paper's 23 entries); observations are clipped to them."""
     pi = math.pi
     high = np.array([100.0] * 3 + [100.0] * 3 + [pi, 100.0] + [pi, pi] + [100.0, 100.0] + [1.0, 1.0]
                     + [pi / 2, pi / 2] + [1000.0] * 4 + [100.0] * 3)
+    if config is not None:
+        high = np.concatenate([high, config.observation.high(config.action_size)])
     return -high, high

@@ -9,7 +9,7 @@ import numpy as np
 
 from quad_env._validation import check_array, check_choice, check_episode_steps, check_integer, check_number, show
 from quad_env.cascade import LAW_FLC, PAPER_FLC_GAINS, CascadeSpec
-from quad_env.core import MODE_DIRECT, MODE_GAINS, MODE_RATES, MODE_RESIDUAL, default_u_scale
+from quad_env.core import MODE_DIRECT, MODE_GAINS, MODE_RATES, MODE_RESIDUAL, OBS_SIZE, default_u_scale
 from quad_env.disturbance import Disturbance, checked_terms
 from quad_env.params import QuadParams, check_param, resolve_params
 from quad_env.scenarios import ParamRandomization, Scenario, TaskDistribution, get_scenario
@@ -31,16 +31,22 @@ MAX_NUM_ENVS = 1 << 20
 MAX_REWARD_WEIGHT = 1e6
 MAX_BASE_GAIN = 1e6
 MAX_POSITION_ERROR = 100.0
+#: the most lookahead times of an observation, and the longest (s)
+MAX_LOOKAHEAD = 8
+MAX_LOOKAHEAD_TIME = 10.0
 
 
 @dataclass(frozen=True)
 class RewardWeights:
     """Per-step reward: minus the integral over the env step, at the ``dt`` resolution, of
-    ``position |e_p|^2 + yaw e_psi^2 + effort |u_n|^2``, minus ``smoothness |a - a_prev|^2 dt_env``.
+    ``position |e_p|^2 + yaw e_psi^2 + effort |u_n|^2 + tilt (phi^2 + theta^2) + spin |omega|^2``,
+    minus ``smoothness |a - a_prev|^2 dt_env``.
 
     ``|e_p|`` is the position error (m, capped at the position limit), ``e_psi`` the wrapped yaw
-    error (rad), ``u_n`` the commanded U normalised about hover (see the env docstring) and ``a``
-    the action.  The errors are sampled after every ``dt`` step, whatever the decimation, so
+    error (rad), ``u_n`` the commanded U normalised about hover (see the env docstring, capped at
+    100), phi and theta the roll and pitch (rad), ``|omega|^2 = dphi^2 + dtheta^2 + dpsi^2``
+    ((rad/s)^2, capped at 100) and ``a`` the action.  ``tilt`` and ``spin`` are 0 by default:
+    shaping terms for learning (the scoreboard scores the position error alone).  The errors are sampled after every ``dt`` step, whatever the decimation, so
     the sum over an episode is minus a weighted ISE with the same definition for every
     controller.  On termination the episode
     gets ``termination`` times the cost of the position error staying at its limit for the
@@ -52,10 +58,82 @@ class RewardWeights:
     effort: float = 0.01
     smoothness: float = 0.01
     termination: float = 1.0
+    tilt: float = 0.0
+    spin: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("position", "yaw", "effort", "smoothness", "termination"):
+        for name in ("position", "yaw", "effort", "smoothness", "termination", "tilt", "spin"):
             object.__setattr__(self, name, check_number(f"reward_weights.{name}", getattr(self, name), low=0.0, high=MAX_REWARD_WEIGHT))
+
+
+@dataclass(frozen=True)
+class ObservationFeatures:
+    """Entries appended to the paper's 23 observation entries (QuadFLCEnv's table), in this order:
+
+    * ``heading_frame``: the position and velocity errors (entries 0-5) rotated into the heading
+      frame, ``R_z(psi)^T e`` (6 entries, m and m/s): "ahead", "left" and "up" of the vehicle
+      whatever its yaw;
+    * ``rotation_matrix``: the body-to-world rotation R = R_z(psi) R_y(theta) R_x(phi), row by
+      row (9 entries, in [-1, 1]);
+    * ``lookahead``: for each time h (s), the reference position at ``t + h`` minus the vehicle's
+      position, in the heading frame (3 entries per time, m): where the reference is going;
+    * ``last_action``: the previous action, clipped to [-1, 1] (4 or 6 entries; zeros after a reset).
+
+    ``ObservationFeatures()`` is the paper's observation; ``OBSERVATIONS["extended"]`` has them
+    all (lookahead 0.25, 0.5 and 1 s).  The FLC and PID policies read entries 0-15 only, so they
+    fly from either."""
+
+    heading_frame: bool = False
+    rotation_matrix: bool = False
+    lookahead: tuple[float, ...] = ()
+    last_action: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("heading_frame", "rotation_matrix", "last_action"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise TypeError(f"observation.{name} must be True or False, got {show(getattr(self, name))}")
+            object.__setattr__(self, name, bool(getattr(self, name)))
+        la = self.lookahead
+        if isinstance(la, (str, bytes)) or not hasattr(la, "__len__"):
+            raise TypeError(f"observation.lookahead must be a sequence of times in (0, {MAX_LOOKAHEAD_TIME:g}] s, got {show(la)}")
+        if len(la) > MAX_LOOKAHEAD:
+            raise ValueError(f"observation.lookahead has {len(la)} times; at most {MAX_LOOKAHEAD} are allowed")
+        times = tuple(check_number(f"observation.lookahead[{k}]", h, low=0.0, low_open=True, high=MAX_LOOKAHEAD_TIME, unit="s")
+                      for k, h in enumerate(la))
+        object.__setattr__(self, "lookahead", times)
+
+    def size(self, action_size: int) -> int:
+        """How many entries are appended for an env of ``action_size`` actions."""
+        return 6 * self.heading_frame + 9 * self.rotation_matrix + 3 * len(self.lookahead) + action_size * self.last_action
+
+    def labels(self, action_size: int) -> tuple[str, ...]:
+        out: list[str] = []
+        if self.heading_frame:
+            out += ["e_x heading", "e_y heading", "e_z", "de_x heading", "de_y heading", "de_z"]
+        if self.rotation_matrix:
+            out += [f"R{r}{c}" for r in range(3) for c in range(3)]
+        for h in self.lookahead:
+            out += [f"r_x(t+{h:g}) heading", f"r_y(t+{h:g}) heading", f"r_z(t+{h:g})"]
+        if self.last_action:
+            out += [f"a_{k} (previous)" for k in range(action_size)]
+        return tuple(out)
+
+    def high(self, action_size: int) -> np.ndarray:
+        """The bound of each appended entry (observations are clipped to +-bound)."""
+        return np.array([100.0] * 6 * self.heading_frame + [1.0] * 9 * self.rotation_matrix + [100.0] * 3 * len(self.lookahead)
+                        + [1.0] * action_size * self.last_action)
+
+    def to_dict(self) -> dict:
+        """The JSON form (a model's metadata records it; ``observation=`` takes it back)."""
+        return {"heading_frame": self.heading_frame, "rotation_matrix": self.rotation_matrix,
+                "lookahead": list(self.lookahead), "last_action": self.last_action}
+
+
+#: the named observations of the ``observation`` kwarg
+OBSERVATIONS = {
+    "paper": ObservationFeatures(),
+    "extended": ObservationFeatures(heading_frame=True, rotation_matrix=True, lookahead=(0.25, 0.5, 1.0), last_action=True),
+}
 
 
 @dataclass(frozen=True)
@@ -79,6 +157,7 @@ class EnvConfig:
     nonfinite_action: str
     cascade: CascadeSpec
     u_scale: np.ndarray
+    observation: ObservationFeatures = OBSERVATIONS["paper"]
 
     @property
     def dt_env(self) -> float:
@@ -87,6 +166,11 @@ class EnvConfig:
     @property
     def action_size(self) -> int:
         return 4 if self.mode in (MODE_DIRECT, MODE_RATES) else 6
+
+    @property
+    def observation_size(self) -> int:
+        """The paper's 23 entries and the appended features (ObservationFeatures)."""
+        return OBS_SIZE + self.observation.size(self.action_size)
 
     @property
     def rate_params(self) -> np.ndarray:
@@ -123,6 +207,21 @@ def _task(scenario) -> TaskDistribution | Scenario:
     if isinstance(scenario, str):
         return TaskDistribution() if scenario == "random" else get_scenario(scenario)
     raise TypeError(f"scenario must be a scenario name, 'random', a Scenario or a TaskDistribution, got {type(scenario).__name__} {show(scenario)}")
+
+
+def _observation(value) -> ObservationFeatures:
+    if isinstance(value, ObservationFeatures):
+        return value
+    if isinstance(value, str):
+        return OBSERVATIONS[check_choice("observation", value, OBSERVATIONS)]
+    if isinstance(value, dict):
+        allowed = list(ObservationFeatures.__dataclass_fields__)
+        unknown = [k for k in value if k not in allowed]
+        if unknown:
+            raise ValueError(f"observation has unknown keys {unknown}; valid: {allowed}")
+        return ObservationFeatures(**value)
+    raise TypeError(f"observation must be {' or '.join(repr(k) for k in OBSERVATIONS)}, an ObservationFeatures or a dict of its "
+                    f"fields, got {type(value).__name__} {show(value)}")
 
 
 def _reward_weights(value) -> RewardWeights:
@@ -162,6 +261,7 @@ def make_config(
     nonfinite_action: str,
     membership_reading: str,
     thrust_floor: float,
+    observation: str | ObservationFeatures | dict = "paper",
 ) -> EnvConfig:
     """Every kwarg checked (quad_env._validation) before anything is built.  Bounds beyond each
     class's own: dt in [1e-6, 0.05] s, decimation an integer in [1, 1000], the task's duration
@@ -195,6 +295,7 @@ def make_config(
     reading = check_choice("membership_reading", membership_reading, ("default", "x4"))
     thrust_floor = check_number("thrust_floor", thrust_floor, low=0.0, high=1.0)
     gains = _base_gains(base_gains)
+    features = _observation(observation)
     cascade = CascadeSpec(LAW_FLC, gains, qp.mass, qp.gravity, 1.0 if reading == "default" else 4.0,
                           math.pi / 2, thrust_floor=thrust_floor)
     return EnvConfig(
@@ -202,5 +303,5 @@ def make_config(
         decimation=decimation, control=control, mode=CONTROL_MODES[control], gain_range=gain_range,
         residual_scale=residual_scale, base_gains=gains, reward_weights=weights, max_tilt=math.radians(max_tilt_deg),
         max_position_error=max_position_error, nonfinite_action=nonfinite_action, cascade=cascade,
-        u_scale=default_u_scale(),
+        u_scale=default_u_scale(), observation=features,
     )

@@ -9,10 +9,10 @@ import numpy as np
 from gymnasium import spaces
 
 from quad_env._validation import check_action_array, check_choice, check_reset_options, check_seed
-from quad_env.core import OBS_SIZE, all_finite
+from quad_env.core import all_finite
 from quad_env.disturbance import Disturbance
 from quad_env.envs.batch import RESET_OPTIONS, REWARD_TERMS, EnvBatch, observation_bounds
-from quad_env.envs.config import RENDER_MODES, EnvConfig, RewardWeights, make_config
+from quad_env.envs.config import RENDER_MODES, EnvConfig, ObservationFeatures, RewardWeights, make_config
 from quad_env.params import QuadParams
 from quad_env.scenarios import ParamRandomization, Scenario, TaskDistribution
 
@@ -54,8 +54,9 @@ class QuadFLCEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(low, high, (23,), float64)``; errors are reference minus vehicle, in the world frame.
-    Observations are clipped to the bounds below (reached only in flights that are failing).
+    ``Box(low, high, (23,), float64)`` with the paper's observation (``observation="paper"``, the
+    default); errors are reference minus vehicle, in the world frame.  Observations are clipped
+    to the bounds below (reached only in flights that are failing).
 
     | index | observation | unit | bound |
     |-------|-------------|------|-------|
@@ -73,19 +74,32 @@ class QuadFLCEnv(gym.Env):
     Entries 0-15 are exactly the cascade's inputs, so the paper's FLC can act from the
     observation alone (``baselines.policies.FLCPolicy`` does, in ``"direct"`` mode).
 
+    ``observation="extended"`` (or an :class:`ObservationFeatures`) appends, after entry 22:
+
+    | index | observation | unit | bound |
+    |-------|-------------|------|-------|
+    | 23-28 | position and velocity errors in the heading frame, R_z(psi)^T e | m, m/s | 100 |
+    | 29-37 | body-to-world rotation matrix R = R_z(psi) R_y(theta) R_x(phi), row by row | - | 1 |
+    | 38-46 | reference position at t + 0.25, 0.5, 1 s minus the position, heading frame | m | 100 |
+    | 47- | the previous action (6 entries in ``"gains"``/``"residual"``, 4 in ``"direct"``/``"rates"``) | - | 1 |
+
+    (53 entries in ``"gains"`` and ``"residual"``, 51 in ``"direct"`` and ``"rates"``.)
+
     ## Rewards
 
-    ``r = -sum_j dt (w_p |e_p|^2 + w_psi e_psi^2 + w_u |u_n|^2) - dt_env w_a |a - a_prev|^2``, the
-    sum over the ``decimation`` substeps j of the env step with the errors taken after each
-    ``dt`` step, and ``u_n = (U_cmd - U_hover) / u_scale`` (weights in :class:`RewardWeights`:
-    1, 0.1, 0.01, 0.01), summed over the dt steps flown within the limits.  An episode's return is
+    ``r = -sum_j dt (w_p |e_p|^2 + w_psi e_psi^2 + w_u |u_n|^2 + w_tilt (phi^2 + theta^2) + w_spin |omega|^2)
+    - dt_env w_a |a - a_prev|^2``, the sum over the ``decimation`` substeps j of the env step with
+    the errors taken after each ``dt`` step, ``u_n = (U_cmd - U_hover) / u_scale`` and
+    ``omega = (dphi, dtheta, dpsi)`` (weights in :class:`RewardWeights`: 1, 0.1, 0.01, 0, 0, 0.01;
+    tilt and spin are shaping terms, off by default), summed over the dt steps flown within the limits.  An episode's return is
     minus a weighted ISE, defined the same way whatever the decimation; ``info["episode_metrics"]``
     uses the same sampling.  A terminated episode also gets ``-w_term w_p max_position_error^2
     T_charged``, T_charged the time from the dt that left the limits to the episode's end.  Every
-    term is capped (|e_p| at the limit, e_psi at pi, |u_n|^2 at 100 per dt), so every reward lies in
+    term is capped (|e_p| at the limit, e_psi at pi, |u_n|^2 and |omega|^2 at 100 per dt, the tilt by its
+    limit), so every reward lies in
     ``[quad_env.envs.batch.reward_lower_bound(config, T), 0]`` (docs/scoring.md).  Each term is in
     ``info`` as ``reward_position``, ``reward_yaw``, ``reward_effort``, ``reward_smoothness``,
-    ``reward_termination``.
+    ``reward_termination``, ``reward_tilt``, ``reward_spin``.
 
     ## Starting State
 
@@ -130,6 +144,7 @@ class QuadFLCEnv(gym.Env):
     | ``nonfinite_action`` | str | ``"raise"`` | ``"raise"`` or ``"terminate"`` |
     | ``membership_reading`` | str | ``"default"`` | FLC membership functions: ``"default"`` or ``"x4"`` |
     | ``thrust_floor`` | float | 0.5 | floor on U1 in the Eq. 5 inversion, fraction of m g |
+    | ``observation`` | str, ObservationFeatures or dict | ``"paper"`` | ``"paper"`` (23 entries), ``"extended"``, or the features to append |
     | ``render_mode`` | str or None | None | ``"rgb_array"`` or ``"human"`` |
 
     ``reset(seed=..., options=...)`` accepts ``options`` with ``"scenario"`` (a name or
@@ -162,6 +177,7 @@ class QuadFLCEnv(gym.Env):
         nonfinite_action: str = "raise",
         membership_reading: str = "default",
         thrust_floor: float = 0.5,
+        observation: str | ObservationFeatures | dict = "paper",
         render_mode: str | None = None,
     ) -> None:
         if render_mode is not None:
@@ -169,14 +185,14 @@ class QuadFLCEnv(gym.Env):
         self.config: EnvConfig = make_config(
             scenario, params, param_randomization, disturbance, dt, decimation, control, gain_range, residual_scale,
             base_gains, reward_weights, motor_tau, max_tilt_deg, max_position_error, nonfinite_action,
-            membership_reading, thrust_floor,
+            membership_reading, thrust_floor, observation,
         )  # fmt: skip
         self.render_mode = render_mode
         # (per instance: RecordVideo and human rendering play one frame per env step)
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.config.dt_env}
         self.action_space = spaces.Box(-1.0, 1.0, (self.config.action_size,), np.float32)
-        low, high = observation_bounds()
-        self.observation_space = spaces.Box(low, high, (OBS_SIZE,), np.float64)
+        low, high = observation_bounds(self.config)
+        self.observation_space = spaces.Box(low, high, (self.config.observation_size,), np.float64)
         self._batch = EnvBatch(self.config, 1)
         self._needs_reset = True
         self._renderer = None
