@@ -59,6 +59,20 @@ def test_training_smoke_run_saves_a_model_that_flies(tmp_path, mode):
     assert np.isfinite(obs).all()
 
 
+def test_a_run_with_the_extended_observation_records_it_and_its_wall_times(tmp_path):
+    config = tiny_config(tmp_path, "rates", total=256, eval_freq=128)
+    config = TrainConfig(**{**config.__dict__, "env_kwargs": {"observation": "extended", "decimation": 2}})
+    path = train(config)
+    final = json.loads(path.with_suffix(".json").read_text())
+    best = json.loads((config.run_dir / "best_model.json").read_text())
+    assert final["observation_size"] == 51 and final["env_kwargs"]["observation"] == "extended"
+    assert 0 < best["wall_time_s"] <= final["wall_time_s"]
+    policy = load_model(path, mode="rates")
+    policy.for_env(QuadFLCEnv(control="rates", decimation=2, observation="extended"))
+    with pytest.raises(ValueError, match="trained with observation"):
+        policy.for_env(QuadFLCEnv(control="rates", decimation=2))
+
+
 @pytest.mark.parametrize("eval_episodes", [0, 2])
 def test_resume_after_a_crash_inside_a_checkpoint_save_matches_the_uninterrupted_run(tmp_path, monkeypatch, eval_episodes):
     reference = params_of(train(tiny_config(tmp_path, name="uninterrupted", eval_episodes=eval_episodes)))
