@@ -872,13 +872,16 @@ def _ref_axis(n, coefs, i, a, t):
 
 
 @jit
-def extend_row(i, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, last_action, high, obs):
+def extend_row(i, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, last_action, integral,
+               err_int, high, obs):
     """The appended observation entries of env i (quad_env.envs.config.ObservationFeatures), from
     column OBS_SIZE on, clipped to +-``high`` (one bound per appended entry): after the step
     kernel or a reset has written the paper's entries of ``obs``, from the state ``x`` (N, 16),
     the env-step index ``step`` (the observation's time is ``step n_sub dt``), the trajectory
     coefficients and the previous actions.  The lookahead entries of envs flying a user
-    trajectory (``custom[i]``) are left to the caller."""
+    trajectory (``custom[i]``) are left to the caller.  ``integral``: ``err_int[i]`` (N, 3), the
+    integral of the world-frame position error, is zeroed at step 0 and otherwise advanced by
+    one env step (rectangle rule, clipped to its bound), so call this once per env step."""
     c = OBS_SIZE
     sp, cp = sincos(x[i, 4])
     if heading:
@@ -917,15 +920,21 @@ def extend_row(i, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotat
     if last_action:
         for k in range(prev_action.shape[1]):
             obs[i, c + k] = prev_action[i, k]
+        c += prev_action.shape[1]
+    if integral:
+        for a in range(3):
+            v = 0.0 if step[i] == 0 else err_int[i, a] + obs[i, a] * n_sub * dt
+            err_int[i, a] = _clip(v, high[c + a - OBS_SIZE])
+            obs[i, c + a] = err_int[i, a]
 
 
 @parallel_jit
 def extend_observation(idx, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, last_action,
-                       high, obs):
+                       integral, err_int, high, obs):
     """extend_row of the envs ``idx``, on numba's threads."""
     for k in nb.prange(idx.shape[0]):
         extend_row(idx[k], x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, last_action,
-                   high, obs)
+                   integral, err_int, high, obs)
 
 
 env_step_serial = _serial_twin(env_step_kernel, "env_step_serial")

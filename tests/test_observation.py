@@ -39,7 +39,7 @@ def to_heading(v: np.ndarray, psi: float) -> np.ndarray:
 def test_extended_observation_passes_the_env_checker_with_its_documented_size(control):
     env = gym.make("QuadFLC-v0", control=control, observation="extended").unwrapped
     n_actions = env.action_space.shape[0]
-    assert env.observation_space.shape == (23 + 6 + 9 + 9 + n_actions,)
+    assert env.observation_space.shape == (23 + 6 + 9 + 9 + n_actions + 3,)
     assert len(OBS_LABELS) + len(OBSERVATIONS["extended"].labels(n_actions)) == env.observation_space.shape[0]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -68,7 +68,8 @@ def test_every_appended_entry_follows_its_definition(seed):
     task = replace(TaskDistribution(), yaw_offset=math.pi)
     env = QuadFLCEnv(scenario=task, control="rates", decimation=3, observation="extended")
     obs, _ = env.reset(seed=seed)
-    np.testing.assert_array_equal(obs[47:], 0.0)  # no previous action after a reset
+    np.testing.assert_array_equal(obs[47:], 0.0)  # no previous action and no error integral after a reset
+    integral = np.zeros(3)
     rng = np.random.default_rng(seed)
     for step in range(1, 30):
         action = rng.uniform(-1.2, 1.2, 4)
@@ -85,7 +86,9 @@ def test_every_appended_entry_follows_its_definition(seed):
         for k, h in enumerate((0.25, 0.5, 1.0)):
             ref = reference_from_coefficients(traj, t + h)
             np.testing.assert_allclose(obs[38 + 3 * k: 41 + 3 * k], to_heading(ref - position, psi), atol=1e-9)
-        np.testing.assert_allclose(obs[47:], np.clip(action, -1, 1).astype(np.float32), atol=0)
+        np.testing.assert_allclose(obs[47:51], np.clip(action, -1, 1).astype(np.float32), atol=0)
+        integral = np.clip(integral + obs[0:3] * env.config.dt_env, -10.0, 10.0)
+        np.testing.assert_allclose(obs[51:54], integral, rtol=1e-12, atol=1e-15)
         if terminated or truncated:
             break
 
@@ -117,6 +120,7 @@ def test_lookahead_of_a_user_trajectory_equals_the_builtin_one():
 def test_vector_env_matches_single_envs_in_lockstep_across_autoresets():
     n = 4
     kwargs = {"control": "rates", "decimation": 2, "observation": "extended", "max_position_error": 1.0}
+    # (the error integrals restart with each autoreset: the single envs' reset gives the same)
     venv = QuadFLCVectorEnv(num_envs=n, **kwargs)
     envs = [QuadFLCEnv(**kwargs) for _ in range(n)]
     obs, _ = venv.reset(seed=10)
@@ -146,6 +150,7 @@ def test_vector_env_matches_single_envs_in_lockstep_across_autoresets():
     ({"lookahead": [0.5] * 9}, "at most 8"),
     ({"lookahead": 0.5}, "observation.lookahead"),
     ({"heading_frame": "yes"}, "observation.heading_frame"),
+    ({"error_integral": 1}, "observation.error_integral"),
 ])
 def test_bad_observation_is_refused_naming_it(value, match):
     with pytest.raises((ValueError, TypeError), match=match):
@@ -195,3 +200,20 @@ def test_tilt_and_spin_are_off_by_default_and_change_nothing_else():
         np.testing.assert_array_equal(o1, o2)
         assert i1["reward_tilt"] == 0.0 and i1["reward_spin"] == 0.0
         assert r2 == pytest.approx(r1 + i2["reward_tilt"] + i2["reward_spin"], rel=1e-12)
+
+
+def test_error_integral_is_clipped_and_restarts_at_each_reset():
+    # a set-point 2 m away that the zero action (the paper FLC with gains x1) approaches slowly
+    # enough for the integral to build up; a small bound is reached in a few steps
+    features = ObservationFeatures(error_integral=True)
+    env = QuadFLCEnv(scenario="paper-step", control="gains", observation=features, decimation=10)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (26,) and not obs[23:].any()
+    integral = np.zeros(3)
+    for _ in range(30):
+        obs, *_ = env.step(np.zeros(6, np.float32))
+        integral = np.clip(integral + obs[0:3] * 0.1, -10, 10)
+    np.testing.assert_allclose(obs[23:26], integral, rtol=1e-12)
+    assert obs[25] > 0.5  # the climb to 3 m: a positive z-error integral
+    obs, _ = env.reset(seed=0)
+    assert not obs[23:].any()

@@ -65,7 +65,7 @@ def test_a_run_with_the_extended_observation_records_it_and_its_wall_times(tmp_p
     path = train(config)
     final = json.loads(path.with_suffix(".json").read_text())
     best = json.loads((config.run_dir / "best_model.json").read_text())
-    assert final["observation_size"] == 51 and final["env_kwargs"]["observation"] == "extended"
+    assert final["observation_size"] == 54 and final["env_kwargs"]["observation"] == "extended"
     assert 0 < best["wall_time_s"] <= final["wall_time_s"]
     policy = load_model(path, mode="rates")
     policy.for_env(QuadFLCEnv(control="rates", decimation=2, observation="extended"))

@@ -101,7 +101,8 @@ class EnvBatch:
         features = config.observation
         self.extended = config.observation_size > OBS_SIZE
         self._extension = (features.heading_frame, features.rotation_matrix, np.array(features.lookahead, dtype=np.float64),
-                           features.last_action, features.high(config.action_size))
+                           features.last_action, features.error_integral, features.high(config.action_size))
+        self.err_int = np.zeros((n, 3))  # the integral of the position error (ObservationFeatures.error_integral)
         self._all = np.arange(n, dtype=np.int64)
         self.gains = np.ascontiguousarray(config.base_gains[None])  # (1, 6, 3): one gain set for all envs
         self._custom_idx: list[int] = []
@@ -202,13 +203,14 @@ class EnvBatch:
 
     def extend_obs(self, idx: np.ndarray) -> None:
         """The appended observation entries (config.observation) of envs ``idx``, after their
-        paper entries are written: in the compiled core (quad_env.core.extend_row), and here the
-        lookahead of envs flying a user trajectory."""
+        paper entries are written (once per env step: the error integral advances): in the
+        compiled core (quad_env.core.extend_row), and here the lookahead of envs flying a user
+        trajectory."""
         cfg = self.cfg
-        heading, rotation, lookahead, last_action, high = self._extension
+        heading, rotation, lookahead, last_action, integral, high = self._extension
         kernel = extend_observation if len(idx) >= PARALLEL_MIN else extend_observation_serial
         kernel(idx, self.x, self.step_idx, cfg.decimation, cfg.dt, self.coefs, self.is_custom, self.prev_action, heading, rotation,
-               lookahead, last_action, high, self.obs)
+               lookahead, last_action, integral, self.err_int, high, self.obs)
         if len(lookahead) and self._custom_idx:
             c = OBS_SIZE + 6 * heading + 9 * rotation
             for i in set(self._custom_idx).intersection(np.asarray(idx).tolist()):

@@ -34,6 +34,8 @@ MAX_POSITION_ERROR = 100.0
 #: the most lookahead times of an observation, and the longest (s)
 MAX_LOOKAHEAD = 8
 MAX_LOOKAHEAD_TIME = 10.0
+#: the bound of the position-error integral of an observation (m s)
+INTEGRAL_BOUND = 10.0
 
 
 @dataclass(frozen=True)
@@ -77,7 +79,11 @@ class ObservationFeatures:
       row (9 entries, in [-1, 1]);
     * ``lookahead``: for each time h (s), the reference position at ``t + h`` minus the vehicle's
       position, in the heading frame (3 entries per time, m): where the reference is going;
-    * ``last_action``: the previous action, clipped to [-1, 1] (4 or 6 entries; zeros after a reset).
+    * ``last_action``: the previous action, clipped to [-1, 1] (4 or 6 entries; zeros after a reset);
+    * ``error_integral``: the integral of the world-frame position error (entries 0-2) since the
+      reset, advanced once per env step by ``e dt_env`` and clipped to +-10 m s (3 entries): what
+      an integral controller would see, so that a policy can remove a steady error (a mass or a
+      wind it is not told of).
 
     ``ObservationFeatures()`` is the paper's observation; ``OBSERVATIONS["extended"]`` has them
     all (lookahead 0.25, 0.5 and 1 s).  The FLC and PID policies read entries 0-15 only, so they
@@ -87,9 +93,10 @@ class ObservationFeatures:
     rotation_matrix: bool = False
     lookahead: tuple[float, ...] = ()
     last_action: bool = False
+    error_integral: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("heading_frame", "rotation_matrix", "last_action"):
+        for name in ("heading_frame", "rotation_matrix", "last_action", "error_integral"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise TypeError(f"observation.{name} must be True or False, got {show(getattr(self, name))}")
             object.__setattr__(self, name, bool(getattr(self, name)))
@@ -104,7 +111,8 @@ class ObservationFeatures:
 
     def size(self, action_size: int) -> int:
         """How many entries are appended for an env of ``action_size`` actions."""
-        return 6 * self.heading_frame + 9 * self.rotation_matrix + 3 * len(self.lookahead) + action_size * self.last_action
+        return (6 * self.heading_frame + 9 * self.rotation_matrix + 3 * len(self.lookahead) + action_size * self.last_action
+                + 3 * self.error_integral)
 
     def labels(self, action_size: int) -> tuple[str, ...]:
         out: list[str] = []
@@ -116,23 +124,26 @@ class ObservationFeatures:
             out += [f"r_x(t+{h:g}) heading", f"r_y(t+{h:g}) heading", f"r_z(t+{h:g})"]
         if self.last_action:
             out += [f"a_{k} (previous)" for k in range(action_size)]
+        if self.error_integral:
+            out += ["int (x_d - x) dt", "int (y_d - y) dt", "int (z_d - z) dt"]
         return tuple(out)
 
     def high(self, action_size: int) -> np.ndarray:
         """The bound of each appended entry (observations are clipped to +-bound)."""
         return np.array([100.0] * 6 * self.heading_frame + [1.0] * 9 * self.rotation_matrix + [100.0] * 3 * len(self.lookahead)
-                        + [1.0] * action_size * self.last_action)
+                        + [1.0] * action_size * self.last_action + [INTEGRAL_BOUND] * 3 * self.error_integral)
 
     def to_dict(self) -> dict:
         """The JSON form (a model's metadata records it; ``observation=`` takes it back)."""
         return {"heading_frame": self.heading_frame, "rotation_matrix": self.rotation_matrix,
-                "lookahead": list(self.lookahead), "last_action": self.last_action}
+                "lookahead": list(self.lookahead), "last_action": self.last_action, "error_integral": self.error_integral}
 
 
 #: the named observations of the ``observation`` kwarg
 OBSERVATIONS = {
     "paper": ObservationFeatures(),
-    "extended": ObservationFeatures(heading_frame=True, rotation_matrix=True, lookahead=(0.25, 0.5, 1.0), last_action=True),
+    "extended": ObservationFeatures(heading_frame=True, rotation_matrix=True, lookahead=(0.25, 0.5, 1.0), last_action=True,
+                                    error_integral=True),
 }
 
 

@@ -82,8 +82,9 @@ class QuadFLCEnv(gym.Env):
     | 29-37 | body-to-world rotation matrix R = R_z(psi) R_y(theta) R_x(phi), row by row | - | 1 |
     | 38-46 | reference position at t + 0.25, 0.5, 1 s minus the position, heading frame | m | 100 |
     | 47- | the previous action (6 entries in ``"gains"``/``"residual"``, 4 in ``"direct"``/``"rates"``) | - | 1 |
+    | last 3 | integral of the position error (0-2) since the reset, e dt_env per env step | m s | 10 |
 
-    (53 entries in ``"gains"`` and ``"residual"``, 51 in ``"direct"`` and ``"rates"``.)
+    (56 entries in ``"gains"`` and ``"residual"``, 54 in ``"direct"`` and ``"rates"``.)
 
     ## Rewards
 
