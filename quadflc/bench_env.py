@@ -62,12 +62,12 @@ def single_env_runner(env_id: str, **kwargs):
     return run
 
 
-def native_vector_runner(num_envs: int, random_actions: bool = True):
+def native_vector_runner(num_envs: int, random_actions: bool = True, **env_kwargs):
     """A function stepping a QuadFLCVectorEnv of num_envs n times (uniform random actions in
     [-1, 1], or zeros), warmed up; its rate times num_envs is env-steps/s."""
     from quad_env.envs.vector import QuadFLCVectorEnv
 
-    venv = QuadFLCVectorEnv(num_envs=num_envs)
+    venv = QuadFLCVectorEnv(num_envs=num_envs, **env_kwargs)
     venv.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (8, num_envs, venv.single_action_space.shape[0])) * (1.0 if random_actions else 0.0)
@@ -147,9 +147,11 @@ def run_env_benchmarks(quick: bool = False) -> list[Row]:
                     "steps/s", f"CartPole-v1: {cart:,.0f} steps/s", ratio, ">= 0.5x CartPole", ratio >= 0.5))
     n_big = 1024 if quick else 4096
     vec, cpu = interleaved({"sync": sync_vector_runner(16), "random": native_vector_runner(n_big, True),
-                       "zero": native_vector_runner(n_big, False)},
-                      steps={"sync": 100 if quick else 300, "random": 20 if quick else 80, "zero": 20 if quick else 80},
-                      scale={"sync": 16, "random": n_big, "zero": n_big}, rounds=rounds)
+                       "zero": native_vector_runner(n_big, False),
+                       "extended": native_vector_runner(n_big, True, observation="extended")},
+                      steps={"sync": 100 if quick else 300, "random": 20 if quick else 80, "zero": 20 if quick else 80,
+                             "extended": 20 if quick else 80},
+                      scale={"sync": 16, "random": n_big, "zero": n_big, "extended": n_big}, rounds=rounds)
     sync = np.median(vec["sync"])
     for key, what in (("random", "random actions (episodes end and reset often)"), ("zero", "zero action (the paper FLC)")):
         native, ratio = np.median(vec[key]), np.median(vec[key] / vec["sync"])
@@ -159,6 +161,11 @@ def run_env_benchmarks(quick: bool = False) -> list[Row]:
                         ratio,
                         ">= 100x SyncVectorEnv(16) and >= 3M env-steps/s",
                         None if quick else bool(ratio >= 100 and native >= 3e6)))
+    ext = np.median(vec["extended"])
+    rows.append(Row(f"native vector env, N = {n_big}, random actions, observation='extended', median of {rounds} rounds "
+                    f"{_spread(vec['extended'])}; {cpu['extended']:,.0f} ns of CPU per env-step", ext, "env-steps/s",
+                    f"the paper observation: {cpu['random']:,.0f} ns of CPU per env-step", cpu["extended"] / cpu["random"],
+                    "(reported: CPU per env-step against the paper observation)", None))
     n_ppo = 16
     ts = n_ppo * 128 * (1 if quick else 4)
     fast = ppo_rate(True, n_ppo, ts, 2 if quick else 3)
