@@ -209,13 +209,16 @@ def _failures(r: dict[str, Any]) -> str:
 
 def set_table(rows: Sequence[dict[str, Any]], sets: Sequence[str]) -> str:
     """The detailed table of ``sets``: failures, ISE mean and median, the change against the paper
-    FLC with its 95 % interval, RMSE, effort, max tilt (means)."""
-    lines = ["| set | controller | failed | ISE pos mean (m² s) | ISE median | ISE vs FLC paper [95 % CI] | RMSE pos (m) | effort | max tilt (deg) |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    FLC with its 95 % interval, RMSE, effort, max tilt and the yaw ISE (means; the yaw ISE over
+    the time flown, not scored)."""
+    lines = ["| set | controller | failed | ISE pos mean (m² s) | ISE median | ISE vs FLC paper [95 % CI] | RMSE pos (m) | effort | max tilt (deg) "
+             "| ISE yaw (rad² s) |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         if r["set"] in sets:
             lines.append(f"| {r['set']} | {r['contender']} | {_failures(r)} | {r['ise_position_mean']:.3f} | {r['ise_position_median']:.3f} | "
-                         f"{_change(r)} | {r['rmse_position_mean']:.3f} | {r['effort_mean']:.3f} | {r['max_tilt_deg_mean']:.1f} |")
+                         f"{_change(r)} | {r['rmse_position_mean']:.3f} | {r['effort_mean']:.3f} | {r['max_tilt_deg_mean']:.1f} | "
+                         f"{r['ise_psi_mean']:.3f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -226,13 +226,13 @@ class _Terms(Disturbance):
 
 #: the metrics of the comparison table: (key, label, unit)
 TABLE_METRICS = (("rmse_position", "RMSE pos", "m"), ("ise_position", "ISE pos", "m^2 s"), ("effort", "effort", "norm. s"),
-                 ("max_tilt_deg", "max tilt", "deg"))
+                 ("max_tilt_deg", "max tilt", "deg"), ("ise_psi", "ISE yaw", "rad^2 s"))
 
 
 def summarize(results: Sequence[EpisodeResult]) -> dict[str, float]:
     """Mean, standard deviation and median of each table metric, the failure rate, the number of
     failures and the episode count.  ``ise_position`` and ``rmse_position`` charge failures (see
-    the module docstring); ``effort`` and ``max_tilt_deg`` are over the time flown."""
+    the module docstring); ``effort``, ``max_tilt_deg`` and ``ise_psi`` are over the time flown."""
     out: dict[str, float] = {"episodes": len(results), "failure_rate": float(np.mean([r.failed for r in results])),
                              "failures": int(sum(r.failed for r in results))}
     for key, _, _ in TABLE_METRICS:

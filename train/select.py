@@ -69,7 +69,8 @@ def score_candidates(paths: Sequence[Path], n: int = DEFAULT_EPISODES) -> list[d
     """Each candidate's validation scores, ranked (best first): ``failures`` (and ``failed_in``,
     by set), ``suite_ratio``
     (mean over the groups of its mean ISE over the paper FLC's), ``random_disturbed_ratio``,
-    ``worst_group`` and its ratio."""
+    ``worst_group`` and its ratio, and the yaw ISE on random-disturbed beside the paper FLC's
+    (not ranked: the score is the position's; a policy that neglects the yaw shows here)."""
     sets = validation_sets(n)
     modes = {load_model(p).mode for p in paths}
     if len(modes) != 1:
@@ -81,7 +82,9 @@ def score_candidates(paths: Sequence[Path], n: int = DEFAULT_EPISODES) -> list[d
         cons, shared = contenders({mode: path})
         if baseline is None:
             flc = next(c for c in cons if c.name == BASELINE)
-            baseline = {s: np.mean([r.metrics["ise_position"] for r in evaluate(flc, eps, shared)]) for s, eps in sets.items()}
+            flown = {s: evaluate(flc, eps, shared) for s, eps in sets.items()}
+            baseline = {s: np.mean([r.metrics["ise_position"] for r in res]) for s, res in flown.items()}
+            baseline_yaw = float(np.mean([r.metrics["ise_psi"] for r in flown["random-disturbed"]]))
         con = next(c for c in cons if c.name == f"ppo-{mode}")
         ratios, failed = {}, {}
         for s, eps in sets.items():
@@ -89,11 +92,14 @@ def score_candidates(paths: Sequence[Path], n: int = DEFAULT_EPISODES) -> list[d
             if any(r.failed for r in results):
                 failed[s] = sum(r.failed for r in results)
             ratios[s] = float(np.mean([r.metrics["ise_position"] for r in results]) / baseline[s])
+            if s == "random-disturbed":
+                yaw = float(np.mean([r.metrics["ise_psi"] for r in results]))
         groups = {g.name: ratios[g.name] for g in GROUPS}
         worst = max(groups, key=groups.get)
         rows.append({"model": str(path), "failures": sum(failed.values()), "failed_in": failed, "suite_ratio": float(np.mean(list(groups.values()))),
                      "random_disturbed_ratio": ratios["random-disturbed"], "worst_group": worst, "worst_ratio": groups[worst],
-                     "episodes": sum(len(e) for e in sets.values()), "ratios": ratios})
+                     "episodes": sum(len(e) for e in sets.values()), "ratios": ratios,
+                     "yaw_ise_random_disturbed": yaw, "flc_yaw_ise_random_disturbed": baseline_yaw})
     return sorted(rows, key=lambda r: (r["failures"], r["suite_ratio"], r["random_disturbed_ratio"]))
 
 
@@ -123,10 +129,12 @@ def main(argv: list[str] | None = None) -> None:
         rows = score_candidates(candidates(args.paths), args.episodes)
     except ValueError as exc:
         ap.error(str(exc))
-    print(f"{'model':60s} {'failed':>6s} {'suite/FLC':>10s} {'rand-dist/FLC':>14s}  worst group")
+    print(f"{'model':60s} {'failed':>6s} {'suite/FLC':>10s} {'rand-dist/FLC':>14s} {'yaw ISE':>8s}  worst group")
     for r in rows:
-        print(f"{r['model']:60s} {r['failures']:6d} {r['suite_ratio']:10.3f} {r['random_disturbed_ratio']:14.3f}  "
+        print(f"{r['model']:60s} {r['failures']:6d} {r['suite_ratio']:10.3f} {r['random_disturbed_ratio']:14.3f} "
+              f"{r['yaw_ise_random_disturbed']:8.3f}  "
               f"{r['worst_group']} {r['worst_ratio']:.2f}" + (f"; failed in {r['failed_in']}" if r["failed_in"] else ""))
+    print(f"(the paper FLC's yaw ISE on random-disturbed: {rows[0]['flc_yaw_ise_random_disturbed']:.3f} rad^2 s)")
     if args.out:
         print(f"shipped {rows[0]['model']} as {ship(rows[0], args.out)}")
 

@@ -142,19 +142,42 @@ direct:
     policy_kwargs: {net_arch: [128, 128], activation_fn: tanh, log_std_init: -1.0}
 
 # rates: PPO commands the collective thrust and the attitude rates (the env's "rates" mode: an inner
-# rate loop in the core holds them every dt), with the direct section's settings on 64 envs.
+# rate loop in the core holds them every dt) every 20 ms, from the extended observation (heading-
+# frame errors, rotation matrix, reference lookahead, last action, position-error integral: without
+# the integral a policy keeps a steady error on a vehicle heavier or lighter than it is told), on a
+# training distribution as wide as gains' (initial offsets up to 2 m, any yaw, trajectories up to
+# 2 rad/s, gusts up to 3 m/s^2, mass x0.6-1.5), with tilt and spin shaping terms (reward_weights)
+# and a crash at 10x the termination penalty.  The learning rate 1.5e-4 (5 epochs) keeps the
+# held-out score improving to the end of the 16M steps; at 3e-4 and 10 epochs it peaks near 3.5M
+# and degrades.
 rates:
-  total_timesteps: 2000000
+  total_timesteps: 16000000
   num_envs: 64
   env:
     decimation: 2
-    param_randomization: {mass_scale: [0.8, 1.2], inertia_scale: [0.8, 1.2], drag_scale: [0.5, 2.0]}
+    observation: extended
+    param_randomization: {mass_scale: [0.6, 1.5], inertia_scale: [0.8, 2.0], drag_scale: [0.5, 5.0]}
+    reward_weights: {termination: 10.0, tilt: 0.5, spin: 0.02}
+    scenario:
+      position_offset: 2.0
+      velocity_offset: 1.0
+      yaw_offset: 3.14159
+      disturbance_probability: 0.75
+      gust_amplitude: 3.0
+      gust_count: [1, 6]
+      pulse_amplitude: [0.5, 3.0]
+      trajectories:
+        setpoints: {}
+        helices: {omega: [0.2, 2.0]}
+        ellipses: {period: [5.0, 60.0]}
+        figure_eights: {period: [4.0, 30.0]}
+  wrappers: {motor_tau: [0.015, 0.09]}
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.99}
   ppo:
     n_steps: 256
     batch_size: 2048
-    n_epochs: 10
-    learning_rate: 3.0e-4
+    n_epochs: 5
+    learning_rate: 1.5e-4
     gamma: 0.99
     gae_lambda: 0.95
     clip_range: 0.2
