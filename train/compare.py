@@ -316,15 +316,18 @@ def results_document(rows: Sequence[dict[str, Any]], info: dict[str, Any], model
            "## Contenders", "", "| controller | what | decimation |", "|---|---|---:|"]
     out += [f"| {name} | {info['descriptions'].get(name, '')} | {d} |" for name, d in info["decimations"].items()]
     if models:
-        out += ["", "## The shipped models", "", "| model | mode | seed | env steps | decimation | training wall time (s) |",
-                "|---|---|---:|---:|---:|---:|"]
+        out += ["", "## The shipped models", "", "| model | mode | seed | env steps | decimation | observation | training wall time (s) "
+                "| validation: failed, ISE vs FLC over the groups |", "|---|---|---:|---:|---:|---|---:|---|"]
         for mode, meta in models.items():
             kw = meta.get("env_kwargs", {})
             wall = meta.get("wall_time_s")
+            sel = meta.get("selection")
+            chosen = "-" if not sel else f"{sel['failures']}/{sel['episodes']}, {sel['suite_ratio']:.2f}x"
             out.append(f"| `baselines/models/ppo_{mode}.zip` | {mode} | {meta.get('seed', '-')} | {meta.get('num_timesteps', 0):,} | "
-                       f"{kw.get('decimation', 1)} | {'-' if wall is None else wall} |")
-        out += ["", "Each is trained by `quadflc train MODE --seed 0` with `train/hyperparams/ppo.yml` (see "
-                "[docs/training.md](../docs/training.md)); the model's JSON beside it records its env kwargs and evaluation."]
+                       f"{kw.get('decimation', 1)} | {kw.get('observation', 'paper')} | {'-' if wall is None else wall} | {chosen} |")
+        out += ["", "Each is trained by `quadflc train MODE --seed SEED` (the table's seed) with `train/hyperparams/ppo.yml` and "
+                "chosen by `python -m train.select` on the validation set (seeds from 5,000,000; see "
+                "[docs/training.md](../docs/training.md)); the model's JSON beside it records its env kwargs, evaluation and selection."]
     out += ["", "## The robustness suite", "", "Held-out groups just outside the training distribution (`train/suite.py`); "
             "model mismatch is not told to the controller.", "", "| group | what |", "|---|---|"]
     out += [f"| {g.name} | {g.description} |" for g in GROUPS]
@@ -337,9 +340,9 @@ def readme_block(rows: Sequence[dict[str, Any]], info: dict[str, Any]) -> str:
     present = list(dict.fromkeys(r["set"] for r in rows))
     sets = [s for s, _ in RANDOM_SETS if s in present] + ([POOLED] if POOLED in present else [])
     paper = [s for s in present if s in PAPER_SCENARIOS]
-    out = [f"Every controller scored by one function (`train/evaluate.py`) on the same held-out episodes ({info['n_random']} "
-           f"per random set, {info['n_suite']} per robustness group, {len(SUITE_GROUPS)} groups), at dt = {info['dt']} s, each at "
-           "its own rate. The score is the failure-charged ISE of the position error ([docs/scoring.md](docs/scoring.md)): "
+    out = [f"Every controller scored by `train/evaluate.py` on the same held-out episodes ({info['n_random']} "
+           f"per random set, {info['n_suite']} per robustness group, {len(SUITE_GROUPS)} groups), dt = {info['dt']} s, each at "
+           "its own rate. Score: the failure-charged ISE of the position error ([docs/scoring.md](docs/scoring.md)); "
            "the table gives the change of its mean against the paper FLC (negative is better) and the failures.", "",
            matrix_table(rows, sets + paper), "![scoreboard](docs/figures/scoreboard.png)", "",
            *reading(rows, detail=False)[:1], "",

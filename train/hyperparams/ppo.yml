@@ -34,18 +34,19 @@
 # of about 2.5 s), with small exploration (log_std_init -2: per-step noise of std 0.07 GU) and a
 # crash at 5x the termination penalty; at decimation 2 on the default task 1M steps do not improve
 # on the FLC.
-# direct: U1..U4 every 20 ms on the default task; within 2M steps it learns to fly at about 68 deg of
-# tilt, and a tilt penalty (weight 2, with a smoothness weight of 0.05) makes it crash more, not less
-# (37 of 96 held-out episodes after 5M steps).
+# direct: U1..U4 every 20 ms, with the rates section's settings (below): it tracks the position
+# better than the paper FLC on most groups, but tilts to a mean maximum of about 50 deg (rates: 25).
 #
-# Regenerate a shipped model (each under 20 minutes of wall time on a shared 2-core machine):
-#   quadflc train <mode> --seed 0 --run-dir RUN --no-progress --eval-freq 250000 --eval-episodes 96 --checkpoint-freq 1000000
-# then copy, for gains, RUN/model.zip and model.json (the final model: 3,002,368 env steps, 202 s), for
-# residual, RUN/best_model.zip and best_model.json (the best held-out evaluation: 2,031,616 env steps of
-# a 144 s run) to baselines/models/ppo_<mode>.zip/.json.  Both were chosen on a validation set of
-# seeds 5000000+ (48 random-disturbed episodes and 16 of each robustness group, seeds 5000000 +
-# 10000 (g + 1)) between the final and the best model of the run.  The learning curves:
-#   python -m train.curves RUN_GAINS RUN_RESIDUAL --out docs/figures/learning-curves.png
+# Regenerate a shipped model (the seeds: gains 0, residual 2, direct 0, rates 0; wall times in train/RESULTS.md):
+#   quadflc train <mode> --seed <seed> --run-dir RUN --no-progress --eval-freq 500000 --eval-episodes 96 --checkpoint-freq 1000000
+#   python -m train.select RUN --out baselines/models/ppo_<mode>.zip
+# train.select scores the run's final and best models on the validation set (seeds 5000000+, apart
+# from every table's) and ships the one with the fewest failures, then the lowest ISE against the
+# paper FLC.  Training is deterministic: the same command gives the same weights.  The result
+# depends on the seed: on the validation set (408 episodes) the best model of gains seeds 3 and 4
+# fails 5 and 6 times, seed 0 never; residual seeds 0 to 6 fail 1 to 3 times (seed 2: once).
+# The learning curves:
+#   python -m train.curves RUN_GAINS RUN_RESIDUAL RUN_RATES --out docs/figures/learning-curves.png
 #
 # Rewards and episode metrics integrate the errors every dt inside an env step, so a policy is
 # scored with the same metric definitions whatever its decimation: the comparison evaluates each
@@ -122,17 +123,33 @@ residual:
     policy_kwargs: {net_arch: [64, 64], activation_fn: tanh, log_std_init: -2.0}
 
 direct:
-  total_timesteps: 2000000
-  num_envs: 32
+  total_timesteps: 16000000
+  num_envs: 64
   env:
     decimation: 2
-    param_randomization: {mass_scale: [0.8, 1.2], inertia_scale: [0.8, 1.2], drag_scale: [0.5, 2.0]}
+    observation: extended
+    param_randomization: {mass_scale: [0.6, 1.5], inertia_scale: [0.8, 2.0], drag_scale: [0.5, 5.0]}
+    reward_weights: {termination: 10.0, tilt: 0.5, spin: 0.02}
+    scenario:
+      position_offset: 2.0
+      velocity_offset: 1.0
+      yaw_offset: 3.14159
+      disturbance_probability: 0.75
+      gust_amplitude: 3.0
+      gust_count: [1, 6]
+      pulse_amplitude: [0.5, 3.0]
+      trajectories:
+        setpoints: {}
+        helices: {omega: [0.2, 2.0]}
+        ellipses: {period: [5.0, 60.0]}
+        figure_eights: {period: [4.0, 30.0]}
+  wrappers: {motor_tau: [0.015, 0.09]}
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.99}
   ppo:
     n_steps: 256
     batch_size: 2048
-    n_epochs: 10
-    learning_rate: 3.0e-4
+    n_epochs: 5
+    learning_rate: 1.5e-4
     gamma: 0.99
     gae_lambda: 0.95
     clip_range: 0.2
@@ -149,7 +166,8 @@ direct:
 # 2 rad/s, gusts up to 3 m/s^2, mass x0.6-1.5), with tilt and spin shaping terms (reward_weights)
 # and a crash at 10x the termination penalty.  The learning rate 1.5e-4 (5 epochs) keeps the
 # held-out score improving to the end of the 16M steps; at 3e-4 and 10 epochs it peaks near 3.5M
-# and degrades.
+# and degrades.  The policy lets the heading drift (its yaw ISE is about 100x the FLC's): with the
+# yaw weight at 0.3 or 1 instead of 0.1 its position error doubles and the yaw stays poor.
 rates:
   total_timesteps: 16000000
   num_envs: 64
