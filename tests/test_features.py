@@ -165,14 +165,15 @@ def test_the_held_out_evaluation_draws_the_runs_training_distribution():
     assert all(ep.task == "random" for ep in heldout_episodes(config, hp))
 
 
-@pytest.mark.parametrize("mode", ["gains", "residual", "direct"])
+@pytest.mark.parametrize("mode", ["gains", "residual", "direct", "rates"])
 def test_each_shipped_model_loads_and_flies_the_suite_in_its_own_env(mode):
     from train.compare import contenders
     from train.evaluate import evaluate
-    from train.models import load_model, shipped_model
+    from train.models import load_model, model_env_config, shipped_model
 
     policy = load_model(shipped_model(mode), mode=mode)
-    assert policy.meta["observation_size"] == 23 and policy.meta["action_size"] == (4 if mode == "direct" else 6)
+    assert policy.meta["observation_size"] == model_env_config(policy.meta).observation_size
+    assert policy.meta["action_size"] == (4 if mode in ("direct", "rates") else 6)
     cons, shared = contenders({mode: shipped_model(mode)})
     contender = next(c for c in cons if c.name == f"ppo-{mode}")
     episodes = [group.episodes(1, 5_000_000 + 10_000 * k)[0] for k, group in enumerate(GROUPS)]

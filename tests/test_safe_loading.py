@@ -106,13 +106,17 @@ def test_shipped_models_act_exactly_as_with_ppo_load(mode):
     reference = PPO.load(shipped_model(mode), device="cpu")  # trusted: our own file
     ours, theirs = policy.model.policy.state_dict(), reference.policy.state_dict()
     assert ours.keys() == theirs.keys() and all(torch.equal(ours[k], theirs[k]) for k in ours)
-    env = QuadFLCEnv(control=mode, decimation=2)
+    from train.config import env_kwargs
+
+    env = QuadFLCEnv(**env_kwargs(mode, policy.env_kwargs))  # the env of the model's recorded kwargs
+    policy.for_env(env)
     obs, _ = env.reset(seed=3)
     observations = [obs]
     for _ in range(30):
         obs, *_ = env.step(policy.predict(obs)[0])
         observations.append(obs)
-    observations = np.concatenate([np.array(observations), np.random.default_rng(1).normal(0, 2, size=(200, 23))])
+    size = env.observation_space.shape[0]
+    observations = np.concatenate([np.array(observations), np.random.default_rng(1).normal(0, 2, size=(200, size))])
     normalized = policy.normalize(observations)
     np.testing.assert_array_equal(policy.model.predict(normalized, deterministic=True)[0],
                                   reference.predict(normalized, deterministic=True)[0])

@@ -17,9 +17,9 @@ from quad_env.scenarios import ParamRandomization
 from quad_env.simulate import simulate
 from train import models as models_mod
 from train import ppo as ppo_mod
-from train.config import TrainConfig
+from train.config import TrainConfig, env_kwargs
 from train.evaluate import Contender, Episode, episode_set, evaluate
-from train.models import load_model, shipped_model
+from train.models import load_model, model_env_config, shipped_model
 from train.ppo import TrainingInterrupted, ZeroPolicy, latest_checkpoint, resume, train
 
 TINY_PPO = {"n_steps": 32, "batch_size": 64, "n_epochs": 2}
@@ -42,16 +42,18 @@ def assert_same_params(a, b):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("mode", ["gains", "residual", "direct"])
+@pytest.mark.parametrize("mode", ["gains", "residual", "direct", "rates"])
 def test_training_smoke_run_saves_a_model_that_flies(tmp_path, mode):
     path = train(tiny_config(tmp_path, mode, total=256))
     meta = json.loads(path.with_suffix(".json").read_text())
-    assert meta["mode"] == mode and meta["num_timesteps"] == 256 and meta["observation_size"] == 23
+    assert meta["mode"] == mode and meta["num_timesteps"] == 256
+    assert meta["observation_size"] == model_env_config(meta).observation_size
     run = json.loads((tmp_path / "run" / "run.json").read_text())
     assert run["seed"] == 3 and run["sessions"][0]["versions"]["stable_baselines3"]
     assert (tmp_path / "run" / "hyperparams.yml").exists() and (tmp_path / "run" / "evaluations.csv").exists()
     policy = load_model(path, mode=mode)
-    env = QuadFLCEnv(control=mode, decimation=2)
+    env = QuadFLCEnv(**env_kwargs(mode, meta["env_kwargs"]))  # the env of its recorded kwargs
+    policy.for_env(env)
     obs, _ = env.reset(seed=0)
     for _ in range(20):
         action, _ = policy.predict(obs)
@@ -157,15 +159,22 @@ def test_evaluation_results_do_not_depend_on_batching():
         assert a.metrics == b.metrics and a.failed == b.failed
 
 
-@pytest.mark.parametrize("mode", ["gains", "residual", "direct"])
+@pytest.mark.parametrize("mode", ["gains", "residual", "direct", "rates"])
 def test_shipped_model_runs_in_its_env(mode):
     path = shipped_model(mode)
     if not path.exists():
         pytest.skip(f"{path.name} not shipped")
     policy = load_model(path, mode=mode)
-    [result] = evaluate(Contender(policy.name, {"control": mode}, lambda env: policy), [Episode("random", 1_000_000)],
-                        {k: policy.env_kwargs[k] for k in ("decimation",)})
+    own = {k: policy.env_kwargs[k] for k in ("decimation", "observation") if k in policy.env_kwargs}
+    [result] = evaluate(Contender(policy.name, {"control": mode}, lambda env: policy.for_env(env)), [Episode("random", 1_000_000)], own)
     assert np.isfinite(result.metrics["ise_position"])
+    # flown in an env of another observation, it is refused by name, never flown silently wrong
+    other = "paper" if own.get("observation", "paper") != "paper" else "extended"
+    wrong = QuadFLCEnv(control=mode, decimation=own["decimation"], observation=other)
+    with pytest.raises(ValueError, match="trained with observation"):
+        policy.for_env(wrong)
+    with pytest.raises(ValueError, match="takes observations of"):
+        policy.predict(wrong.reset(seed=0)[0])
 
 
 def test_loading_a_model_for_the_wrong_mode_or_layout_fails_clearly(tmp_path):

@@ -242,6 +242,11 @@ class PPOPolicy:
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         stats = self.meta.get("obs_normalization")
         obs = np.asarray(obs, dtype=np.float32)
+        size = self.meta.get("observation_size")
+        if size is not None and (obs.ndim not in (1, 2) or obs.shape[-1] != size):
+            observation = self.meta.get("env_kwargs", {}).get("observation", "paper")
+            raise ValueError(f"{self.name} takes observations of {size} entries (env kwarg observation={observation!r}), got an "
+                             f"array of shape {obs.shape}: fly it in the env it was trained in (PPOPolicy.for_env checks it)")
         if stats is None:
             return obs
         mean = np.asarray(stats["mean"], dtype=np.float64)

@@ -119,7 +119,7 @@ class TrainingCallback(BaseCallback):
         self.last_eval = state.get("last_eval", 0)
         self.best_ise = state.get("best_ise", float("inf"))
         self.history: list[dict[str, Any]] = state.get("history", [])
-        # training wall time (s) before this session (a resumed run goes on from its checkpoint's)
+        # training wall time (s) before this call to learn (a resumed run goes on from its checkpoint's)
         self.elapsed_before = float(state.get("elapsed_s", 0.0))
         self.session_start = time.perf_counter()
         # the paper FLC on the same episodes: the reference line of eval/ise_position_mean

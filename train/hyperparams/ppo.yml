@@ -34,8 +34,8 @@
 # of about 2.5 s), with small exploration (log_std_init -2: per-step noise of std 0.07 GU) and a
 # crash at 5x the termination penalty; at decimation 2 on the default task 1M steps do not improve
 # on the FLC.
-# direct: U1..U4 every 20 ms, with the rates section's settings (below): it tracks the position
-# better than the paper FLC on most groups, but tilts to a mean maximum of about 50 deg (rates: 25).
+# direct: U1..U4 every 20 ms, with the rates section's settings (below) and a tilt weight of 2 (at
+# 0.5 it flies at a mean maximum tilt of about 45 deg, and fails more often on the validation set).
 #
 # Regenerate a shipped model (the seeds: gains 0, residual 2, direct 0, rates 0; wall times in train/RESULTS.md):
 #   quadflc train <mode> --seed <seed> --run-dir RUN --no-progress --eval-freq 500000 --eval-episodes 96 --checkpoint-freq 1000000
@@ -129,7 +129,7 @@ direct:
     decimation: 2
     observation: extended
     param_randomization: {mass_scale: [0.6, 1.5], inertia_scale: [0.8, 2.0], drag_scale: [0.5, 5.0]}
-    reward_weights: {termination: 10.0, tilt: 0.5, spin: 0.02}
+    reward_weights: {termination: 10.0, tilt: 2.0, spin: 0.02}
     scenario:
       position_offset: 2.0
       velocity_offset: 1.0
