@@ -48,7 +48,8 @@ class RewardWeights:
     error (rad), ``u_n`` the commanded U normalised about hover (see the env docstring, capped at
     100), phi and theta the roll and pitch (rad), ``|omega|^2 = dphi^2 + dtheta^2 + dpsi^2``
     ((rad/s)^2, capped at 100) and ``a`` the action.  ``tilt`` and ``spin`` are 0 by default:
-    shaping terms for learning (the scoreboard scores the position error alone).  The errors are sampled after every ``dt`` step, whatever the decimation, so
+    shaping terms for learning (the scoreboard scores the position error alone).  The errors are
+    sampled after every ``dt`` step, whatever the decimation, so
     the sum over an episode is minus a weighted ISE with the same definition for every
     controller.  On termination the episode
     gets ``termination`` times the cost of the position error staying at its limit for the
