@@ -154,10 +154,11 @@ def read_metadata(path: Path) -> dict[str, Any]:
     return meta
 
 
-def check_metadata(meta: dict[str, Any], path: Path, mode: str | None) -> None:
+def check_metadata(meta: dict[str, Any], path: Path, mode: str | None):
     """Raise a one-line ValueError saying what does not fit: the metadata format, the control mode,
     the observation layout, the policy, the env kwargs (checked by the env's own validation) or
-    the observation statistics.  Every message names the model file."""
+    the observation statistics.  Every message names the model file.  Returns the EnvConfig of
+    the model's env kwargs (:func:`model_env_config`)."""
     fmt = meta.get("format")
     if fmt != METADATA_FORMAT:
         raise ValueError(f"{path}: metadata format {fmt!r}; this version reads format {METADATA_FORMAT} (it adds "
@@ -182,9 +183,10 @@ def check_metadata(meta: dict[str, Any], path: Path, mode: str | None) -> None:
         raise ValueError(f"{path}: metadata {exc}") from None
     check_env_kwargs(meta["mode"], meta.get("env_kwargs", {}), f"{path} metadata")
     try:
-        size = model_env_config(meta).observation_size
+        config = model_env_config(meta)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path}: metadata env_kwargs: {exc}") from None
+    size = config.observation_size
     if meta.get("observation_size") != size:
         raise ValueError(f"{path} was trained on observations of size {meta.get('observation_size')}, but QuadFLC-v0 "
                          f"observations with its env kwargs have size {size} in this version (quadflc {quadflc_version()}; "
@@ -193,6 +195,7 @@ def check_metadata(meta: dict[str, Any], path: Path, mode: str | None) -> None:
         raise ValueError(f"{path}: metadata has no 'obs_normalization' (the VecNormalize observation statistics, "
                          "or null for a model trained on raw observations)")
     check_obs_stats(meta["obs_normalization"], path, size)
+    return config
 
 
 def check_obs_stats(stats: Any, path: Path, size: int = OBS_SIZE) -> None:
@@ -328,10 +331,11 @@ def sb3_data(raw: bytes, path: Path) -> dict[str, Any]:
     return {k: v for k, v in data.items() if not (isinstance(v, dict) and ":serialized:" in v)}
 
 
-def build_ppo(meta: dict[str, Any], data: dict[str, Any], device: str = "cpu"):
-    """A PPO object with a fresh policy for ``meta`` (spaces from its sizes, policy_kwargs from its
-    JSON), the plain hyperparameters of ``data`` (``SB3_DATA_FIELDS``, type-checked) and no env.
-    Torch's global generator is left as it was (building the policy draws initial weights)."""
+def build_ppo(meta: dict[str, Any], data: dict[str, Any], config, device: str = "cpu"):
+    """A PPO object with a fresh policy for ``meta`` (spaces from its sizes and the observation
+    bounds of ``config``, the EnvConfig of its env kwargs; policy_kwargs from its JSON), the plain
+    hyperparameters of ``data`` (``SB3_DATA_FIELDS``, type-checked) and no env.  Torch's global
+    generator is left as it was (building the policy draws initial weights)."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -341,7 +345,7 @@ def build_ppo(meta: dict[str, Any], data: dict[str, Any], device: str = "cpu"):
 
     if data.get("use_sde"):
         raise ValueError("models trained with gSDE (use_sde) are not supported")
-    low, high = observation_bounds(model_env_config(meta))
+    low, high = observation_bounds(config)
     model = PPO(ActorCriticPolicy, env=None, device=device, _init_setup_model=False)
     for key, kind in SB3_DATA_FIELDS.items():
         value = data.get(key)
@@ -374,11 +378,11 @@ def load_model(path: Path | str, mode: str | None = None, device: str = "cpu") -
     if not path.is_file():
         raise FileNotFoundError(f"no model file {path}")
     meta = read_metadata(path)
-    check_metadata(meta, path, mode)
+    config = check_metadata(meta, path, mode)
     members = read_zip_members(path)
     data = sb3_data(members["data"], path)
     try:
-        model = build_ppo(meta, data, device)
+        model = build_ppo(meta, data, config, device)
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
     try:

@@ -221,17 +221,22 @@ def _task(scenario) -> TaskDistribution | Scenario:
     raise TypeError(f"scenario must be a scenario name, 'random', a Scenario or a TaskDistribution, got {type(scenario).__name__} {show(scenario)}")
 
 
+def _from_fields(cls, argument: str, value: dict):
+    """The dataclass ``cls`` from a dict of its fields (unknown keys refused by name)."""
+    allowed = list(cls.__dataclass_fields__)
+    unknown = [k for k in value if k not in allowed]
+    if unknown:
+        raise ValueError(f"{argument} has unknown keys {unknown}; valid: {allowed}")
+    return cls(**value)
+
+
 def _observation(value) -> ObservationFeatures:
     if isinstance(value, ObservationFeatures):
         return value
     if isinstance(value, str):
         return OBSERVATIONS[check_choice("observation", value, OBSERVATIONS)]
     if isinstance(value, dict):
-        allowed = list(ObservationFeatures.__dataclass_fields__)
-        unknown = [k for k in value if k not in allowed]
-        if unknown:
-            raise ValueError(f"observation has unknown keys {unknown}; valid: {allowed}")
-        return ObservationFeatures(**value)
+        return _from_fields(ObservationFeatures, "observation", value)
     raise TypeError(f"observation must be {' or '.join(repr(k) for k in OBSERVATIONS)}, an ObservationFeatures or a dict of its "
                     f"fields, got {type(value).__name__} {show(value)}")
 
@@ -242,11 +247,7 @@ def _reward_weights(value) -> RewardWeights:
     if isinstance(value, RewardWeights):
         return value
     if isinstance(value, dict):
-        allowed = list(RewardWeights.__dataclass_fields__)
-        unknown = [k for k in value if k not in allowed]
-        if unknown:
-            raise ValueError(f"reward_weights has unknown keys {unknown}; valid: {allowed}")
-        return RewardWeights(**value)
+        return _from_fields(RewardWeights, "reward_weights", value)
     raise TypeError(f"reward_weights must be a RewardWeights, a dict or None, got {type(value).__name__} {show(value)}")
 
 
