@@ -864,6 +864,12 @@ def _clip(v, high):
 
 
 @jit
+def _heading(cp, sp, ex, ey):
+    """The world-frame (ex, ey) in the heading frame of yaw psi (cp, sp = cos psi, sin psi): R_z(psi)^T."""
+    return cp * ex + sp * ey, cp * ey - sp * ex
+
+
+@jit
 def _ref_axis(n, coefs, i, a, t):
     """Axis a of vehicle i's SineSum reference at time t (its value)."""
     v, _ = _axis(n, coefs[i, a, 0], coefs[i, a, 1], coefs[i, a, 2], coefs[i, a, 3], coefs[i, a, 4], coefs[i, a, 5],
@@ -872,23 +878,24 @@ def _ref_axis(n, coefs, i, a, t):
 
 
 @jit
-def extend_row(i, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, last_action, integral,
-               err_int, high, obs):
+def extend_row(i, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, ahead, last_action,
+               integral, err_int, high, obs):
     """The appended observation entries of env i (quad_env.envs.config.ObservationFeatures), from
     column OBS_SIZE on, clipped to +-``high`` (one bound per appended entry): after the step
     kernel or a reset has written the paper's entries of ``obs``, from the state ``x`` (N, 16),
     the env-step index ``step`` (the observation's time is ``step n_sub dt``), the trajectory
-    coefficients and the previous actions.  The lookahead entries of envs flying a user
-    trajectory (``custom[i]``) are left to the caller.  ``integral``: ``err_int[i]`` (N, 3), the
+    coefficients and the previous actions.  The lookahead references of an env flying a user
+    trajectory (``custom[i]``) are read from ``ahead[i]`` (one reference position per lookahead
+    time, filled by the caller); the others are evaluated from the coefficients.  ``integral``: ``err_int[i]`` (N, 3), the
     integral of the world-frame position error, is zeroed at step 0 and otherwise advanced by
     one env step (rectangle rule, clipped to its bound), so call this once per env step."""
     c = OBS_SIZE
     sp, cp = sincos(x[i, 4])
     if heading:
         for k in range(2):
-            ex, ey = obs[i, 3 * k], obs[i, 3 * k + 1]
-            obs[i, c] = _clip(cp * ex + sp * ey, high[c - OBS_SIZE])
-            obs[i, c + 1] = _clip(cp * ey - sp * ex, high[c + 1 - OBS_SIZE])
+            hx, hy = _heading(cp, sp, obs[i, 3 * k], obs[i, 3 * k + 1])
+            obs[i, c] = _clip(hx, high[c - OBS_SIZE])
+            obs[i, c + 1] = _clip(hy, high[c + 1 - OBS_SIZE])
             obs[i, c + 2] = _clip(obs[i, 3 * k + 2], high[c + 2 - OBS_SIZE])
             c += 3
     if rotation:
@@ -904,18 +911,21 @@ def extend_row(i, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotat
         obs[i, c + 7] = sf * ct
         obs[i, c + 8] = cf * ct
         c += 9
-    if not custom[i]:
-        n = sine_count(coefs, i)
-        t0 = step[i] * n_sub * dt
-        for h in range(lookahead.shape[0]):
-            t = t0 + lookahead[h]
+    n = sine_count(coefs, i)
+    t0 = step[i] * n_sub * dt
+    for h in range(lookahead.shape[0]):
+        t = t0 + lookahead[h]
+        if custom[i]:
+            dx, dy, dz = ahead[i, h, 0] - x[i, 6], ahead[i, h, 1] - x[i, 8], ahead[i, h, 2] - x[i, 10]
+        else:
             dx = _ref_axis(n, coefs, i, 0, t) - x[i, 6]
             dy = _ref_axis(n, coefs, i, 1, t) - x[i, 8]
             dz = _ref_axis(n, coefs, i, 2, t) - x[i, 10]
-            j = c + 3 * h
-            obs[i, j] = _clip(cp * dx + sp * dy, high[j - OBS_SIZE])
-            obs[i, j + 1] = _clip(cp * dy - sp * dx, high[j + 1 - OBS_SIZE])
-            obs[i, j + 2] = _clip(dz, high[j + 2 - OBS_SIZE])
+        j = c + 3 * h
+        hx, hy = _heading(cp, sp, dx, dy)
+        obs[i, j] = _clip(hx, high[j - OBS_SIZE])
+        obs[i, j + 1] = _clip(hy, high[j + 1 - OBS_SIZE])
+        obs[i, j + 2] = _clip(dz, high[j + 2 - OBS_SIZE])
     c += 3 * lookahead.shape[0]
     if last_action:
         for k in range(prev_action.shape[1]):
@@ -929,11 +939,11 @@ def extend_row(i, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotat
 
 
 @parallel_jit
-def extend_observation(idx, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, last_action,
-                       integral, err_int, high, obs):
+def extend_observation(idx, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, ahead,
+                       last_action, integral, err_int, high, obs):
     """extend_row of the envs ``idx``, on numba's threads."""
     for k in nb.prange(idx.shape[0]):
-        extend_row(idx[k], x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, last_action,
+        extend_row(idx[k], x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, ahead, last_action,
                    integral, err_int, high, obs)
 
 

@@ -103,6 +103,7 @@ class EnvBatch:
         self._extension = (features.heading_frame, features.rotation_matrix, np.array(features.lookahead, dtype=np.float64),
                            features.last_action, features.error_integral, features.high(config.action_size))
         self.err_int = np.zeros((n, 3))  # the integral of the position error (ObservationFeatures.error_integral)
+        self._ahead = np.zeros((n, len(features.lookahead), 3))  # user trajectories' lookahead references
         self._all = np.arange(n, dtype=np.int64)
         self.gains = np.ascontiguousarray(config.base_gains[None])  # (1, 6, 3): one gain set for all envs
         self._custom_idx: list[int] = []
@@ -203,23 +204,17 @@ class EnvBatch:
 
     def extend_obs(self, idx: np.ndarray) -> None:
         """The appended observation entries (config.observation) of envs ``idx``, after their
-        paper entries are written (once per env step: the error integral advances): in the
-        compiled core (quad_env.core.extend_row), and here the lookahead of envs flying a user
-        trajectory."""
+        paper entries are written (once per env step: the error integral advances), in the
+        compiled core (quad_env.core.extend_row); the lookahead references of envs flying a user
+        trajectory are evaluated here first."""
         cfg = self.cfg
         heading, rotation, lookahead, last_action, integral, high = self._extension
+        if len(lookahead) and self._custom_idx:
+            for i in set(self._custom_idx).intersection(np.asarray(idx).tolist()):
+                self._ahead[i] = reference_table(self.custom[i], self.step_idx[i] * cfg.decimation * cfg.dt + lookahead)[:, :3]
         kernel = extend_observation if len(idx) >= PARALLEL_MIN else extend_observation_serial
         kernel(idx, self.x, self.step_idx, cfg.decimation, cfg.dt, self.coefs, self.is_custom, self.prev_action, heading, rotation,
-               lookahead, last_action, integral, self.err_int, high, self.obs)
-        if len(lookahead) and self._custom_idx:
-            c = OBS_SIZE + 6 * heading + 9 * rotation
-            for i in set(self._custom_idx).intersection(np.asarray(idx).tolist()):
-                ref = reference_table(self.custom[i], self.step_idx[i] * cfg.decimation * cfg.dt + lookahead)[:, :3]
-                d = ref - self.x[i, [6, 8, 10]]
-                sp, cp = math.sin(self.x[i, 4]), math.cos(self.x[i, 4])
-                rel = np.stack([cp * d[:, 0] + sp * d[:, 1], cp * d[:, 1] - sp * d[:, 0], d[:, 2]], axis=1).ravel()
-                bound = high[c - OBS_SIZE: c - OBS_SIZE + len(rel)]
-                self.obs[i, c: c + len(rel)] = np.clip(rel, -bound, bound)
+               lookahead, self._ahead, last_action, integral, self.err_int, high, self.obs)
 
     # step --------------------------------------------------------------------------------------
     def _fill_custom_refs(self) -> None:
