@@ -43,6 +43,7 @@ from quad_env.trajectory import (
     Setpoint,
     SineSum,
 )
+from tests.test_bad_input import FailsAfterTheFirstReference
 
 SAMPLE_SIZE = 250
 SAMPLE_SEED = 16
@@ -514,27 +515,13 @@ def test_a_vector_reset_that_raises_leaves_the_envs_able_to_reset():
     np.testing.assert_array_equal(venv.step(np.zeros((3, 6)))[0], fresh.step(np.zeros((3, 6)))[0])
 
 
-class _FailsLater:
-    """A user trajectory that is fine at construction (t = 0) and raises at the env's first reset
-    (it is asked for the references of the first env step)."""
-
-    def reference(self, t):
-        t = np.asarray(t, dtype=np.float64)
-        if t.size > 1:
-            raise ValueError("trajectory: no references after t = 0")
-        return np.zeros(t.shape + (4,))
-
-    def reference_rate(self, t):
-        return np.zeros(np.shape(t) + (4,))
-
-
 def test_a_reset_that_fails_inside_a_user_trajectory_leaves_the_env_as_it_was():
     env, fresh = QuadFLCEnv(scenario="paper-step"), QuadFLCEnv(scenario="paper-step")
     env.reset(seed=0)
     env.step(np.full(6, 0.3))
     state = env.state
     with pytest.raises(ValueError, match="trajectory"):
-        env.reset(seed=0, options={"scenario": Scenario("later", _FailsLater())})
+        env.reset(seed=0, options={"scenario": Scenario("later", FailsAfterTheFirstReference())})
     np.testing.assert_array_equal(env.state, state)
     np.testing.assert_array_equal(env.reset(seed=0)[0], fresh.reset(seed=0)[0])
     np.testing.assert_array_equal(env.step(np.full(6, 0.3))[0], fresh.step(np.full(6, 0.3))[0])
@@ -551,7 +538,7 @@ def test_sb3_adapter_refuses_to_step_before_reset_and_recovers_from_a_failed_res
     with pytest.raises(ValueError, match="one dict"):
         venv.set_options([{"scenario": "paper-step"}, {"scenario": "paper-helix"}])
     # a failure only the reset can see (a user trajectory) drops the options: later resets work
-    venv.set_options({"scenario": Scenario("later", _FailsLater())})
+    venv.set_options({"scenario": Scenario("later", FailsAfterTheFirstReference())})
     with pytest.raises(ValueError, match="trajectory"):
         venv.reset()
     venv.seed(4)

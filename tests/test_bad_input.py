@@ -515,7 +515,10 @@ def test_a_reset_that_failed_on_bad_options_does_not_poison_later_resets():
     np.testing.assert_array_equal(venv.reset(), fresh.reset())
 
 
-class _NoReferencesAfterZero:
+class FailsAfterTheFirstReference:
+    """A user trajectory that is fine at construction (t = 0) and raises at the env's first reset
+    (it is asked for the references of the first env step)."""
+
     def reference(self, t):
         if np.size(t) > 1:
             raise ValueError("trajectory: no references after t = 0")
@@ -526,13 +529,13 @@ class _NoReferencesAfterZero:
 
 
 def test_a_reset_that_fails_leaves_the_env_as_it_was():
-    # the env used to be left half-modified (the failing trajectory installed, its references not)
+    # nothing of the failing reset is kept (not the trajectory without its references)
     env, fresh = QuadFLCEnv(scenario="paper-step"), QuadFLCEnv(scenario="paper-step")
     env.reset(seed=0)
     env.step(np.full(6, 0.5))
     state, batch = env.state, env._batch
     with raises(ValueError, "trajectory"):
-        env.reset(seed=0, options={"scenario": Scenario("late", _NoReferencesAfterZero())})
+        env.reset(seed=0, options={"scenario": Scenario("late", FailsAfterTheFirstReference())})
     np.testing.assert_array_equal(env.state, state)
     assert batch.custom[0] is None and not batch.is_custom[0] and batch.scenarios[0].name == "paper-step"
     np.testing.assert_array_equal(env.reset(seed=0)[0], fresh.reset(seed=0)[0])
