@@ -72,7 +72,7 @@ def score_candidates(paths: Sequence[Path], n: int = DEFAULT_EPISODES) -> list[d
     ``worst_group`` and its ratio, and the yaw ISE on random-disturbed beside the paper FLC's
     (not ranked: the score is the position's; a policy that neglects the yaw shows here)."""
     sets = validation_sets(n)
-    modes = {load_model(p).mode for p in paths}
+    modes = {read_metadata(p).get("mode") for p in paths}  # (contenders loads and checks each model)
     if len(modes) != 1:
         raise ValueError(f"the candidates must share one control mode, got {sorted(modes)}")
     mode = modes.pop()
