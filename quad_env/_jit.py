@@ -61,7 +61,7 @@ PARALLEL_MIN = 256
 #: numba options of every function of the core.  ``_nrt=False`` compiles without numba's
 #: reference-counting runtime: the core never allocates (callers pass every array in), and
 #: without the runtime, handing an array to a helper costs no atomic reference-count updates
-#: (about 70 per vehicle step, on counters both threads share, before this was set).
+#: (with it, about 70 per vehicle step, on counters both threads share).
 CORE_OPTIONS = {"cache": True, "fastmath": FASTMATH, "error_model": "numpy", "_nrt": False}
 jit = nb.njit(**CORE_OPTIONS)
 #: the same, with ``prange`` loops run on numba's thread pool
