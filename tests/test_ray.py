@@ -125,6 +125,17 @@ def local_ray():
     ray.shutdown()
 
 
+def test_rllib_gets_the_hyperparameter_files_learning_rate_schedule_over_the_planned_steps():
+    # (no ray needed: the translation of the SB3 section)
+    from train.rllib import rllib_training_kwargs
+
+    sb3 = {"learning_rate": {"linear": [3e-4, 0.0]}, "gamma": 0.92, "n_steps": 64, "policy_kwargs": {"net_arch": [64, 64]}}
+    assert rllib_training_kwargs(sb3, 8192) == {"lr": [[0, 3e-4], [8192, 0.0]], "gamma": 0.92}
+    assert rllib_training_kwargs({"learning_rate": 1e-3}, 8192) == {"lr": 1e-3}
+    with pytest.raises(ValueError, match="learning_rate must be a number"):
+        rllib_training_kwargs({"learning_rate": {"linear": [3e-4]}}, 8192)
+
+
 # the sweep file -----------------------------------------------------------------------------------
 def test_sweep_spec_refuses_what_it_cannot_run(tmp_path):
     pytest.importorskip("ray")

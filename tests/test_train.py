@@ -25,9 +25,9 @@ from train.ppo import TrainingInterrupted, ZeroPolicy, latest_checkpoint, resume
 TINY_PPO = {"n_steps": 32, "batch_size": 64, "n_epochs": 2}
 
 
-def tiny_config(tmp_path, mode="gains", name="run", total=512, checkpoint_freq=128, eval_freq=256, eval_episodes=2):
+def tiny_config(tmp_path, mode="gains", name="run", total=512, checkpoint_freq=128, eval_freq=256, eval_episodes=2, ppo_kwargs=None):
     return TrainConfig(mode=mode, total_timesteps=total, num_envs=4, seed=3, eval_episodes=eval_episodes, eval_freq=eval_freq,
-                       checkpoint_freq=checkpoint_freq, run_dir=tmp_path / name, ppo_kwargs=TINY_PPO,
+                       checkpoint_freq=checkpoint_freq, run_dir=tmp_path / name, ppo_kwargs={**TINY_PPO, **(ppo_kwargs or {})},
                        progress_bar=False, tensorboard=False)
 
 
@@ -75,9 +75,10 @@ def test_a_run_with_the_extended_observation_records_it_and_its_wall_times(tmp_p
         policy.for_env(QuadFLCEnv(control="rates", decimation=2))
 
 
-@pytest.mark.parametrize("eval_episodes", [0, 2])
-def test_resume_after_a_crash_inside_a_checkpoint_save_matches_the_uninterrupted_run(tmp_path, monkeypatch, eval_episodes):
-    reference = params_of(train(tiny_config(tmp_path, name="uninterrupted", eval_episodes=eval_episodes)))
+@pytest.mark.parametrize("eval_episodes, ppo_kwargs", [(0, None), (2, None), (0, {"learning_rate": {"linear": [1e-3, 0.0]}})])
+def test_resume_after_a_crash_inside_a_checkpoint_save_matches_the_uninterrupted_run(tmp_path, monkeypatch, eval_episodes, ppo_kwargs):
+    """Also with a learning-rate schedule: the resumed run continues it where the crash left it."""
+    reference = params_of(train(tiny_config(tmp_path, name="uninterrupted", eval_episodes=eval_episodes, ppo_kwargs=ppo_kwargs)))
 
     # the second checkpoint save is interrupted (Ctrl-C) after its temporary file is written, before os.replace
     real_replace = models_mod.os.replace
@@ -91,7 +92,7 @@ def test_resume_after_a_crash_inside_a_checkpoint_save_matches_the_uninterrupted
         return real_replace(src, dst)
 
     monkeypatch.setattr(models_mod.os, "replace", interrupted_replace)
-    config = tiny_config(tmp_path, name="interrupted", eval_episodes=eval_episodes)
+    config = tiny_config(tmp_path, name="interrupted", eval_episodes=eval_episodes, ppo_kwargs=ppo_kwargs)
     with pytest.raises(TrainingInterrupted) as info:
         train(config)
     assert info.value.model_path == config.run_dir / "model.zip"
@@ -109,6 +110,23 @@ def test_resume_after_a_crash_inside_a_checkpoint_save_matches_the_uninterrupted
     if eval_episodes:  # the same held-out evaluations, and the same best model
         assert (config.run_dir / "evaluations.csv").read_text() == (tmp_path / "uninterrupted" / "evaluations.csv").read_text()
         assert_same_params(params_of(config.run_dir / "best_model.zip"), params_of(tmp_path / "uninterrupted" / "best_model.zip"))
+
+
+def test_a_linear_learning_rate_decays_from_start_to_end_over_the_run(tmp_path):
+    config = tiny_config(tmp_path, total=256, eval_episodes=0, ppo_kwargs={"learning_rate": {"linear": [1e-3, 1e-4]}})
+    hp = config.hyperparams()
+    model = ppo_mod.build_model(config, hp, ppo_mod.make_train_env(config.mode, hp, config.seed))
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.5) == pytest.approx(5.5e-4)
+    assert model.lr_schedule(0.0) == pytest.approx(1e-4)
+
+
+@pytest.mark.parametrize("value", [0, -1e-3, 2.0, float("nan"), True, "lin_3e-4", {"linear": [1e-3]}, {"linear": [1e-3, -1]},
+                                   {"cosine": [1e-3, 0]}])
+def test_a_bad_learning_rate_is_refused_before_the_run_starts(tmp_path, value):
+    config = tiny_config(tmp_path, ppo_kwargs={"learning_rate": value})
+    with pytest.raises(ValueError, match=r"ppo\.learning_rate must be a number in \(0, 1\] or \{linear: \[start, end\]\}"):
+        train(config)
+    assert not config.run_dir.exists()
 
 
 def test_latest_checkpoint_ignores_temporary_and_incomplete_folders(tmp_path):
@@ -255,3 +273,32 @@ def test_compare_tiny_budget(tmp_path):
     assert "flc-paper" in table and (tmp_path / "comparison.csv").exists() and (tmp_path / "episodes.csv").exists()
     names = {r["contender"] for r in rows}
     assert {"flc-paper", "pid"} <= names
+
+
+TINY_RUN = """
+import sys
+from pathlib import Path
+from train.config import TrainConfig
+from train.ppo import train
+train(TrainConfig(mode="gains", total_timesteps=256, num_envs=4, seed=3, eval_episodes=0, checkpoint_freq=0,
+                  run_dir=Path(sys.argv[1]), ppo_kwargs={"n_steps": 32, "batch_size": 64, "n_epochs": 2},
+                  progress_bar=False, tensorboard=False))
+"""
+
+
+@pytest.mark.slow
+def test_a_run_gives_the_same_weights_whatever_the_thread_settings_of_its_process(tmp_path):
+    """Each run in a fresh process, as `quadflc train` is: the weights' initialisation (a QR
+    decomposition) and the updates run on one torch thread whatever OMP_NUM_THREADS says, so
+    the documented command regenerates a shipped model on any machine."""
+    import os
+    import subprocess
+    import sys
+
+    repo = Path(__file__).resolve().parents[1]
+    for threads in ("1", "2"):
+        env = dict(os.environ, OMP_NUM_THREADS=threads, NUMBA_NUM_THREADS=threads,
+                   PYTHONPATH=os.pathsep.join([str(repo), *filter(None, [os.environ.get("PYTHONPATH")])]))
+        subprocess.run([sys.executable, "-c", TINY_RUN, str(tmp_path / f"run{threads}")], check=True, env=env, cwd=repo,
+                       timeout=600)
+    assert_same_params(params_of(tmp_path / "run1" / "model.zip"), params_of(tmp_path / "run2" / "model.zip"))

@@ -28,6 +28,18 @@ def test_the_zoo_file_is_the_one_generated_from_the_project_hyperparameters():
     assert entry["env_kwargs"]["control"] == "gains"
 
 
+def test_a_linear_learning_rate_becomes_the_zoos_lin_schedule(tmp_path):
+    text = zoo.PROJECT_HYPERPARAMS.read_text()
+    section = text[text.index("gains:\n"):text.index("residual:\n")]
+    lr = next(line for line in section.splitlines() if line.strip().startswith("learning_rate:"))
+    path = tmp_path / "ppo.yml"
+    path.write_text(text.replace(section, section.replace(lr, "    learning_rate: {linear: [3.0e-4, 0.0]}")))
+    assert zoo.zoo_hyperparams("gains", path)[0][zoo.ENV_ID]["learning_rate"] == "lin_0.0003"
+    path.write_text(text.replace(section, section.replace(lr, "    learning_rate: {linear: [3.0e-4, 1.0e-5]}")))
+    with pytest.raises(ValueError, match="ends at 0 only"):
+        zoo.zoo_hyperparams("gains", path)
+
+
 def test_project_task_draws_the_task_and_vehicle_from_the_env_generator():
     import gymnasium as gym
 

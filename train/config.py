@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import inspect
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -190,6 +191,26 @@ def env_kwargs(mode: str, env_section: dict[str, Any]) -> dict[str, Any]:
     return kw
 
 
+def learning_rate(value: Any) -> float | Any:
+    """SB3's ``learning_rate`` from its hyperparameter-file form: a number (constant), or
+    ``{linear: [start, end]}`` (``stable_baselines3.common.utils.LinearSchedule``: ``start`` at the
+    first update to ``end`` at the last, over the run's ``total_timesteps``).  ValueError for
+    anything else, naming what is allowed."""
+    def rate(v: Any) -> bool:
+        return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= 1
+
+    if rate(value):
+        return float(value)
+    if isinstance(value, dict) and set(value) == {"linear"}:
+        ends = value["linear"]
+        if isinstance(ends, (list, tuple)) and len(ends) == 2 and rate(ends[0]) and (ends[1] == 0 or rate(ends[1])):
+            from stable_baselines3.common.utils import LinearSchedule
+
+            return LinearSchedule(float(ends[0]), float(ends[1]), 1.0)
+    raise ValueError(f"learning_rate must be a number in (0, 1] or {{linear: [start, end]}} (start in (0, 1], "
+                     f"end in [0, 1]), got {value!r}")
+
+
 def policy_kwargs(section: dict[str, Any] | None) -> dict[str, Any]:
     """SB3 ``policy_kwargs`` from their JSON-able form (``activation_fn`` by name); only the keys of
     :data:`POLICY_KWARGS` are allowed, each checked."""
@@ -305,6 +326,8 @@ def check_hyperparams(mode: str, hp: dict[str, Any], where: str) -> None:
         raise ValueError(f"{where}: ppo has unknown keys {unknown}; valid PPO kwargs: {', '.join(allowed)}")
     try:
         policy_kwargs(ppo.get("policy_kwargs"))
+        if "learning_rate" in ppo:
+            learning_rate(ppo["learning_rate"])
     except ValueError as exc:
         raise ValueError(f"{where}: ppo.{exc}") from None
     norm = hp.get("normalize")

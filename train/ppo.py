@@ -59,7 +59,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from quad_env.envs.sb3 import QuadFLCSB3VecEnv
 from quad_env.scenarios import TaskDistribution
-from train.config import TrainConfig, check_hyperparams, env_kwargs, policy_kwargs
+from train.config import TrainConfig, check_hyperparams, env_kwargs, learning_rate, policy_kwargs
 from train.evaluate import Contender, Episode, episode_set, evaluate, summarize
 from train.features import raw_adapter, wrap_train_env
 from train.models import PPOPolicy, atomic_write_bytes, obs_stats, package_version, quadflc_version, save_model
@@ -409,8 +409,14 @@ def update_last_session(run_dir: Path, **extra) -> None:
 
 # 4. training ----------------------------------------------------------------------------------------
 def build_model(config: TrainConfig, hp: dict[str, Any], env) -> PPO:
+    # one torch thread, from the weights' initialisation on: a small MLP gains nothing from more, and
+    # the orthogonal initialisation's QR differs in its last bits with the thread count, so a run is
+    # reproducible on any machine whatever OMP_NUM_THREADS says
+    torch.set_num_threads(1)
     ppo_kw = dict(hp["ppo"])
     pk = policy_kwargs(ppo_kw.pop("policy_kwargs", None))
+    if "learning_rate" in ppo_kw:
+        ppo_kw["learning_rate"] = learning_rate(ppo_kw["learning_rate"])
     tb = str(config.run_dir / "tb") if config.tensorboard else None
     return PPO("MlpPolicy", env, seed=config.seed, policy_kwargs=pk, tensorboard_log=tb, device="cpu",
                verbose=config.verbose, **ppo_kw)
@@ -478,7 +484,6 @@ def resume(run_dir: Path | str, checkpoint: Path | None = None) -> Path:
 
 
 def _learn(model: PPO, config: TrainConfig, hp: dict[str, Any], callback: TrainingCallback, steps: int, reset: bool) -> Path:
-    torch.set_num_threads(1)  # a small MLP: threads only add contention (and non-determinism)
     run_dir = config.run_dir
     t0 = time.perf_counter()
     final = run_dir / "model.zip"

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from quad_env.threads import apply_cpu_grant
-from train.config import HYPERPARAMS_FILE, MODES, env_kwargs, load_hyperparams
+from train.config import HYPERPARAMS_FILE, MODES, env_kwargs, learning_rate, load_hyperparams
 from train.evaluate import Contender, EpisodeResult, episode_set, evaluate, summarize
 
 VECTORIZE_MODES = ("vector_entry_point", "sync")
@@ -143,9 +143,18 @@ class RLlibConfig:
         return d
 
 
-def rllib_training_kwargs(ppo_section: dict[str, Any]) -> dict[str, Any]:
-    """RLlib ``PPOConfig.training`` kwargs from an SB3 ``ppo`` section of the hyperparameter file."""
-    return {PPO_KWARGS[k]: v for k, v in ppo_section.items() if k in PPO_KWARGS}
+def rllib_training_kwargs(ppo_section: dict[str, Any], total_timesteps: int) -> dict[str, Any]:
+    """RLlib ``PPOConfig.training`` kwargs from an SB3 ``ppo`` section of the hyperparameter file.
+    A ``{linear: [start, end]}`` learning rate becomes RLlib's schedule ``[[0, start],
+    [total_timesteps, end]]`` (interpolated linearly between its points; ``total_timesteps``: the
+    env steps of the planned iterations)."""
+    out = {PPO_KWARGS[k]: v for k, v in ppo_section.items() if k in PPO_KWARGS}
+    lr = out.get("lr")
+    if isinstance(lr, dict):
+        learning_rate(lr)  # (checked)
+        start, end = lr["linear"]
+        out["lr"] = [[0, float(start)], [int(total_timesteps), float(end)]]
+    return out
 
 
 def build_config(cfg: RLlibConfig):
@@ -159,9 +168,10 @@ def build_config(cfg: RLlibConfig):
     num_envs = cfg.num_envs_per_env_runner or hp["num_envs"]
     fragment = cfg.rollout_fragment_length or hp["ppo"].get("n_steps", 64)
     policy = hp["ppo"].get("policy_kwargs", {})
-    training = rllib_training_kwargs(hp["ppo"])
     # one train batch: every env of every runner contributes one fragment
-    training["train_batch_size_per_learner"] = max(cfg.num_env_runners, 1) * num_envs * fragment
+    batch = max(cfg.num_env_runners, 1) * num_envs * fragment
+    training = rllib_training_kwargs(hp["ppo"], cfg.iterations * batch)
+    training["train_batch_size_per_learner"] = batch
     training["minibatch_size"] = min(training.get("minibatch_size", 128), training["train_batch_size_per_learner"])
     training.update(cfg.ppo_kwargs)
     return (

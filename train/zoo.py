@@ -97,8 +97,9 @@ def zoo_hyperparams(mode: str = ZOO_MODE, path: Path = PROJECT_HYPERPARAMS) -> t
     """rl-zoo3's ``ppo.yml`` entry for ``QuadFLC-v0`` from the project's ``mode`` section, and the
     training wrappers of that section the zoo run leaves out (:data:`ZOO_WRAPPERS` are carried
     over by :class:`ProjectTask`).  The entry holds the budget, the envs, VecNormalize, the PPO
-    kwargs, ``policy_kwargs`` as a mapping (SB3's default activation, tanh, left out: the zoo
-    would need Python code for a class), the plain env kwargs, and :class:`ProjectTask` with the
+    kwargs (a linear learning rate to 0 as the zoo's ``lin_<start>``), ``policy_kwargs`` as a
+    mapping (SB3's default activation, tanh, left out: the zoo would need Python code for a
+    class), the plain env kwargs, and :class:`ProjectTask` with the
     drawn ones."""
     hp = load_hyperparams(mode, Path(path))
     check_hyperparams(mode, hp, f"{Path(path).name} [{mode}]")
@@ -122,6 +123,13 @@ def zoo_hyperparams(mode: str = ZOO_MODE, path: Path = PROJECT_HYPERPARAMS) -> t
     if hp.get("normalize"):
         entry["normalize"] = dict(hp["normalize"])
     entry.update({k: v for k, v in hp["ppo"].items() if k != "policy_kwargs"})
+    lr = entry.get("learning_rate")
+    if isinstance(lr, dict):  # {linear: [start, 0]} is the zoo's "lin_<start>"
+        start, end = lr["linear"]
+        if end != 0:
+            raise ValueError(f"{Path(path).name} [{mode}]: learning_rate {lr!r}; the zoo's linear schedule ('lin_<start>') "
+                             "ends at 0 only")
+        entry["learning_rate"] = f"lin_{start:g}"
     if pk:
         entry["policy_kwargs"] = pk
     return {ENV_ID: entry}, sorted(wrappers)

@@ -4,7 +4,8 @@
 #   env                         QuadFLC-v0 kwargs for training, evaluation and comparison
 #                               (param_randomization: ranges of quad_env.ParamRandomization, or null)
 #   ppo                         stable_baselines3.PPO kwargs; policy_kwargs.activation_fn is a name
-#                               looked up in a table (tanh, relu, elu), never eval()'d
+#                               looked up in a table (tanh, relu, elu), never eval()'d; learning_rate
+#                               a number or {linear: [start, end]} (from start to end over the run)
 #   normalize                   VecNormalize (observation and reward scaling); the observation
 #                               statistics are saved in each model's metadata JSON
 #
