@@ -20,7 +20,7 @@ from quadflc.common import OutputDir, console, err_console, writing_to
               help="Episodes per robustness group (overrides --budget; 0 skips the suite).")
 @click.option("--model", "models", multiple=True, metavar="MODE=PATH", callback=lambda ctx, param, value: parse_models(value),
               help="Score this PPO model (a .zip with its metadata JSON beside it, e.g. from python -m train.zoo import) "
-                   "as the MODE contender (gains, residual or direct) instead of the shipped one; repeatable, one per mode. "
+                   "as the MODE contender (gains, residual, direct or rates) instead of the shipped one; repeatable, one per mode. "
                    "Modes not given keep the shipped models.")
 @click.option("--no-figures", is_flag=True, help="Skip the figures.")
 @click.option("--publish", is_flag=True,
@@ -28,7 +28,7 @@ from quadflc.common import OutputDir, console, err_console, writing_to
                    "(only with --budget full and no overrides: the published numbers are the full budget's).")
 def compare_command(out_dir: Path, budget: str, episodes: int | None, suite_episodes: int | None, models: dict[str, Path],
                     no_figures: bool, publish: bool) -> None:
-    """Score the FLC (paper gains and every shipped gain set), the PIDs and PPO (gains, residual, direct;
+    """Score the FLC (paper gains and every shipped gain set), the PIDs and PPO (gains, residual, direct, rates;
     the models of baselines/models) on the four paper scenarios, two held-out random sets and the
     robustness suite (train/suite.py), by the failure-charged ISE; write comparison.md,
     comparison.csv, comparison.json, episodes.csv and figures/ to OUT."""

@@ -12,7 +12,7 @@ from quadflc.common import OutputDir, err_console
 MODES = ("gains", "residual", "direct", "rates")
 
 
-@click.command("train", short_help="Train PPO (gains, residual or direct mode); checkpoints, resume.")
+@click.command("train", short_help="Train PPO (gains, residual, direct or rates mode); checkpoints, resume.")
 @click.argument("mode", type=click.Choice(MODES), required=False)
 @click.option("--timesteps", type=click.IntRange(1), default=None, help="Env-step budget (default: train/hyperparams/ppo.yml).")
 @click.option("--num-envs", type=click.IntRange(1), default=None, help="Envs stepped together (default: the hyperparameter file).")
@@ -52,7 +52,7 @@ def train_command(mode: str | None, timesteps: int | None, num_envs: int | None,
             path = resume(resume_dir)
         else:
             if mode is None:
-                raise click.UsageError("give a MODE (gains, residual, direct) or --resume RUN_DIR")
+                raise click.UsageError("give a MODE (gains, residual, direct, rates) or --resume RUN_DIR")
             try:
                 overrides = json.loads(env_kwargs)
             except json.JSONDecodeError as exc:

@@ -43,7 +43,8 @@ class TrainConfig:
 
     mode: str = "gains"
     """Control mode of the env: ``"gains"`` (PPO schedules the FLC's output gains), ``"residual"``
-    (PPO adds corrections to the FLC's outputs) or ``"direct"`` (PPO outputs U1..U4)."""
+    (PPO adds corrections to the FLC's outputs), ``"direct"`` (PPO outputs U1..U4) or ``"rates"``
+    (PPO commands the collective thrust and the attitude rates)."""
     total_timesteps: int | None = None
     """Training budget in env steps summed over all envs (None: the mode's ``total_timesteps`` in
     the hyperparameter file).  A resumed run keeps the budget it was started with."""
