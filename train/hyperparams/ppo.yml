@@ -27,10 +27,13 @@
 # gains: the policy schedules the gains every 0.25 s (decimation 25; the FLC and the plant still run
 # every dt = 10 ms).  Each action's effect on the next 0.25 s of tracking error is then visible in
 # its own reward, episodes are 40 steps long, and gamma 0.92 is a horizon of about 3 s.  A crash
-# costs 10x the default termination penalty, and a tilt penalty of weight 1 keeps the attitudes
-# small: on the validation set (seeds 5000000+) the same run with weight 5, no tilt penalty and
-# initial offsets up to 2 m crashed in 1 of 16 episodes of the 2 m steps at 0.14 s (the policy's high
-# x/y gains on a 2.7 m initial error) and in 1 of 16 fast trajectories; with this section, none.
+# costs 10x the default termination penalty, a tilt penalty of weight 1 keeps the attitudes small,
+# and the learning rate falls linearly from 3e-4 to 0 (at a constant 3e-4 the held-out score of
+# seed 0 is best near 1.5M steps and degrades after; on the validation set the final model then
+# scores 0.41x the FLC over the groups, against 0.35x with the schedule).  On the validation set
+# (seeds 5000000+) the same run with termination weight 5, no tilt penalty and initial offsets up to 2 m
+# crashed in 1 of 16 episodes of the 2 m steps at 0.14 s (the policy's high x/y gains on a 2.7 m
+# initial error) and in 1 of 16 fast trajectories; with this section, none.
 # residual: the policy corrects the FLC's outputs every 0.1 s (decimation 10, gamma 0.96: a horizon
 # of about 2.5 s), with small exploration (log_std_init -2: per-step noise of std 0.07 GU) and a
 # crash at 5x the termination penalty; at decimation 2 on the default task 1M steps do not improve
@@ -44,10 +47,10 @@
 # train.select scores the run's final and best models on the validation set (seeds 5000000+, apart
 # from every table's) and ships the one with the fewest failures, then the lowest ISE against the
 # paper FLC.  Training is deterministic: the same command gives the same weights.  The result
-# depends on the seed: on the validation set (408 episodes) the best model of gains seeds 3 and 4
-# fails 5 and 6 times, seed 0 never; residual seeds 0 to 6 fail 1 to 3 times (seed 2: once).
+# depends on the seed: on the validation set (408 episodes) gains seeds 1 to 5 fail 4 to 7 times
+# (mostly in the combined group), seed 0 never; residual seeds 0 to 6 fail 1 to 3 times (seed 2: once).
 # The learning curves:
-#   python -m train.curves RUN_GAINS RUN_RESIDUAL RUN_RATES --out docs/figures/learning-curves.png
+#   python -m train.curves RUN_GAINS RUN_RESIDUAL RUN_DIRECT RUN_RATES --out docs/figures/learning-curves.png
 #
 # Rewards and episode metrics integrate the errors every dt inside an env step, so a policy is
 # scored with the same metric definitions whatever its decimation: the comparison evaluates each
@@ -79,7 +82,7 @@ gains:
     n_steps: 64
     batch_size: 1024
     n_epochs: 10
-    learning_rate: 3.0e-4
+    learning_rate: {linear: [3.0e-4, 0.0]}
     gamma: 0.92
     gae_lambda: 0.95
     clip_range: 0.2

@@ -37,7 +37,7 @@ QuadFLC-v0:
   n_steps: 64
   batch_size: 1024
   n_epochs: 10
-  learning_rate: 0.0003
+  learning_rate: lin_0.0003
   gamma: 0.92
   gae_lambda: 0.95
   clip_range: 0.2
