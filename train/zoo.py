@@ -99,8 +99,7 @@ def zoo_hyperparams(mode: str = ZOO_MODE, path: Path = PROJECT_HYPERPARAMS) -> t
     over by :class:`ProjectTask`).  The entry holds the budget, the envs, VecNormalize, the PPO
     kwargs (a linear learning rate to 0 as the zoo's ``lin_<start>``), ``policy_kwargs`` as a
     mapping (SB3's default activation, tanh, left out: the zoo would need Python code for a
-    class), the plain env kwargs, and :class:`ProjectTask` with the
-    drawn ones."""
+    class), the plain env kwargs, and :class:`ProjectTask` with the drawn ones."""
     hp = load_hyperparams(mode, Path(path))
     check_hyperparams(mode, hp, f"{Path(path).name} [{mode}]")
     pk = dict(hp["ppo"].get("policy_kwargs") or {})

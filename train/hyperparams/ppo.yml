@@ -31,9 +31,9 @@
 # and the learning rate falls linearly from 3e-4 to 0 (at a constant 3e-4 the held-out score of
 # seed 0 is best near 1.5M steps and degrades after; on the validation set the final model then
 # scores 0.41x the FLC over the groups, against 0.35x with the schedule).  On the validation set
-# (seeds 5000000+) the same run with termination weight 5, no tilt penalty and initial offsets up to 2 m
-# crashed in 1 of 16 episodes of the 2 m steps at 0.14 s (the policy's high x/y gains on a 2.7 m
-# initial error) and in 1 of 16 fast trajectories; with this section, none.
+# (seeds 5000000+) the same run with termination weight 5, no tilt penalty and initial offsets up
+# to 2 m crashed in 1 of 16 episodes of the 2 m steps at 0.14 s (the policy's high x/y gains on a
+# 2.7 m initial error) and in 1 of 16 fast trajectories; with this section, none.
 # residual: the policy corrects the FLC's outputs every 0.1 s (decimation 10, gamma 0.96: a horizon
 # of about 2.5 s), with small exploration (log_std_init -2: per-step noise of std 0.07 GU) and a
 # crash at 5x the termination penalty; at decimation 2 on the default task 1M steps do not improve
