@@ -47,7 +47,7 @@
 # train.select scores the run's final and best models on the validation set (seeds 5000000+, apart
 # from every table's) and ships the one with the fewest failures, then the lowest ISE against the
 # paper FLC.  Training is deterministic: the same command gives the same weights.  The result
-# depends on the seed: on the validation set (408 episodes) gains seeds 1 to 5 fail 4 to 7 times
+# depends on the seed: on the validation set (408 episodes) gains seeds 1 to 7 fail 2 to 7 times
 # (mostly in the combined group), seed 0 never; residual seeds 0 to 6 fail 1 to 3 times (seed 2: once).
 # The learning curves:
 #   python -m train.curves RUN_GAINS RUN_RESIDUAL RUN_DIRECT RUN_RATES --out docs/figures/learning-curves.png
