@@ -29,11 +29,14 @@
 # its own reward, episodes are 40 steps long, and gamma 0.92 is a horizon of about 3 s.  A crash
 # costs 10x the default termination penalty, a tilt penalty of weight 1 keeps the attitudes small,
 # and the learning rate falls linearly from 3e-4 to 0 (at a constant 3e-4 the held-out score of
-# seed 0 is best near 1.5M steps and degrades after; on the validation set the final model then
-# scores 0.41x the FLC over the groups, against 0.35x with the schedule).  On the validation set
-# (seeds 5000000+) the same run with termination weight 5, no tilt penalty and initial offsets up
-# to 2 m crashed in 1 of 16 episodes of the 2 m steps at 0.14 s (the policy's high x/y gains on a
-# 2.7 m initial error) and in 1 of 16 fast trajectories; with this section, none.
+# seed 0 is best near 1.5M steps and degrades after).  256 envs and batches of 4096 over 6M steps
+# take the wall time of 64 envs over 3M and make the result far less dependent on the seed: on the
+# validation set seeds 0, 1, 2 fail 0, 2, 1 of 408 episodes (0.34-0.35x the FLC over the groups),
+# against 0 for seed 0 and 2-7 for seeds 1-7 with 64 envs (0.35x, and 0.40-0.65x).  On the
+# validation set (seeds 5000000+) a run with termination weight 5, no tilt penalty and initial
+# offsets up to 2 m crashed in 1 of 16 episodes of the 2 m steps at 0.14 s (the policy's high x/y
+# gains on a 2.7 m initial error) and in 1 of 16 fast trajectories; with the crash penalty and the
+# tilt penalty of this section, none.
 # residual: the policy corrects the FLC's outputs every 0.1 s (decimation 10, gamma 0.96: a horizon
 # of about 2.5 s), with small exploration (log_std_init -2: per-step noise of std 0.07 GU) and a
 # crash at 5x the termination penalty; at decimation 2 on the default task 1M steps do not improve
@@ -47,8 +50,8 @@
 # train.select scores the run's final and best models on the validation set (seeds 5000000+, apart
 # from every table's) and ships the one with the fewest failures, then the lowest ISE against the
 # paper FLC.  Training is deterministic: the same command gives the same weights.  The result
-# depends on the seed: on the validation set (408 episodes) gains seeds 1 to 7 fail 2 to 7 times
-# (mostly in the combined group), seed 0 never; residual seeds 0 to 6 fail 1 to 3 times (seed 2: once).
+# depends on the seed: on the validation set (408 episodes) gains seeds 0 to 2 fail 0 to 2 times
+# (in the combined group); residual seeds 0 to 6 fail 1 to 3 times (seed 2: once).
 # The learning curves:
 #   python -m train.curves RUN_GAINS RUN_RESIDUAL RUN_DIRECT RUN_RATES --out docs/figures/learning-curves.png
 #
@@ -57,8 +60,8 @@
 # controller at its own (train/evaluate.py).
 
 gains:
-  total_timesteps: 3000000
-  num_envs: 64
+  total_timesteps: 6000000
+  num_envs: 256
   env:
     decimation: 25
     param_randomization: {mass_scale: [0.55, 1.6], inertia_scale: [0.8, 2.2], drag_scale: [0.5, 5.5]}
@@ -80,7 +83,7 @@ gains:
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.92}
   ppo:
     n_steps: 64
-    batch_size: 1024
+    batch_size: 4096
     n_epochs: 10
     learning_rate: {linear: [3.0e-4, 0.0]}
     gamma: 0.92

@@ -12,7 +12,7 @@ max_concurrent_trials: 2
 cpus_per_trial: 1
 searcher: {type: optuna, sampler: tpe, seed: 0}
 scheduler: {type: asha, grace_period: 1, reduction_factor: 2}
-trial: {total_timesteps: 400000, report_every: 100000, eval_episodes: 64, eval_seed: 700000}
+trial: {total_timesteps: 400000, num_envs: 64, report_every: 100000, eval_episodes: 64, eval_seed: 700000}  # (64 envs: more updates in a short trial)
 space:
   ppo.learning_rate: {loguniform: [1.0e-4, 1.0e-3]}
   ppo.clip_range: {uniform: [0.1, 0.3]}

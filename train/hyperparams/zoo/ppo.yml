@@ -3,8 +3,8 @@
 # Train: python -m rl_zoo3.train --algo ppo --env QuadFLC-v0 --gym-packages quad_env --conf-file train/hyperparams/zoo/ppo.yml
 # Training wrappers of ppo.yml this file leaves out (quadflc train only): tilt_penalty
 QuadFLC-v0:
-  n_timesteps: 3000000
-  n_envs: 64
+  n_timesteps: 6000000
+  n_envs: 256
   policy: MlpPolicy
   env_kwargs:
     control: gains
@@ -35,7 +35,7 @@ QuadFLC-v0:
       motor_tau: [0.015, 0.09]
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.92}
   n_steps: 64
-  batch_size: 1024
+  batch_size: 4096
   n_epochs: 10
   learning_rate: lin_0.0003
   gamma: 0.92
