@@ -122,6 +122,7 @@ class FLCCascade:
         self.reading = check_choice("reading", reading, READINGS)
         if tilt_limit_deg is not None and not (0 < tilt_limit_deg <= 90):
             raise ValueError(f"tilt_limit_deg must be in (0, 90] or None, got {tilt_limit_deg!r}")
+        self.tilt_limit_deg = None if tilt_limit_deg is None else float(tilt_limit_deg)
         self.tilt_limit = math.pi / 2 if tilt_limit_deg is None else math.radians(tilt_limit_deg)
         if mass is not None and not (math.isfinite(mass) and mass > 0):
             raise ValueError(f"mass must be a finite number > 0 kg or None, got {mass!r}")

@@ -692,6 +692,7 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
         r_smooth = -dte * weights[3] * da
         r_tilt = -dt * weights[5] * s[_at(R_TILT, k)]
         r_spin = -dt * weights[6] * s[_at(R_TILT + 1, k)]
+        r_abs = -dt * weights[7] * sabs
         r_term = 0.0
         if code != CODE_OK:  # every dt from the one that left the limits to the episode's end is charged
             charged = n_steps[i] * n_sub - (step[i] * n_sub + flown)
@@ -704,7 +705,8 @@ def _env_block(b, x, mem, step, n_steps, coefs, custom, refs, p, reload, terms, 
         reward_terms[4, i] = r_term
         reward_terms[5, i] = r_tilt
         reward_terms[6, i] = r_spin
-        reward[i] = r_pos + r_yaw + r_eff + r_smooth + r_term + r_tilt + r_spin
+        reward_terms[7, i] = r_abs
+        reward[i] = r_pos + r_yaw + r_eff + r_smooth + r_term + r_tilt + r_spin + r_abs
         # episode metrics, at the dt resolution
         acc[i, 0] += sx * dt
         acc[i, 1] += sy * dt
@@ -804,10 +806,12 @@ def clear_step_outputs(idx, reward, reward_terms, term, trunc, t_out):
 
 @jit
 def termination_penalty(charged_steps, dt, weights, limits):
-    """The termination term of the reward: the position term at the limit for each of the
-    ``charged_steps`` dt steps not flown (the one that left the limits and all after it, to the
-    episode's end), times ``weights[4]``."""
-    return -weights[4] * weights[0] * limits[1] * limits[1] * max(charged_steps, 0) * dt
+    """The termination term of the reward: the position terms (squared and absolute) at the limit
+    for each of the ``charged_steps`` dt steps not flown (the one that left the limits and all
+    after it, to the episode's end), times ``weights[4]``."""
+    charged = max(charged_steps, 0)
+    return (-weights[4] * weights[0] * limits[1] * limits[1] * charged * dt
+            - weights[4] * weights[7] * limits[1] * charged * dt)
 
 
 @parallel_jit

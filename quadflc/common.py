@@ -274,7 +274,7 @@ def flight_contender(controller):
 
     if isinstance(controller, FLCCascade):
         kwargs = {"control": "gains", "base_gains": controller.gains, "membership_reading": controller.reading,
-                  "thrust_floor": controller.thrust_floor}
+                  "thrust_floor": controller.thrust_floor, "tilt_limit_deg": controller.tilt_limit_deg}
         return Contender(controller.name, kwargs, FLCPolicy)
     if isinstance(controller, PIDCascade):
         return Contender(controller.name, {"control": "direct"}, lambda env: PIDPolicy(env, controller.pid_gains))

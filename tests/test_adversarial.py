@@ -110,6 +110,7 @@ ENV_NUMBERS = {
     "max_tilt_deg": (0.0, 180.0, True, False, False),
     "max_position_error": (0.0, 100.0, True, False, False),
     "thrust_floor": (0.0, 1.0, False, False, False),
+    "tilt_limit_deg": (0.0, 90.0, True, False, True),
 }
 BAD_GAINS = {
     "shape (6, 2)": np.ones((6, 2)), "shape (18,)": np.ones(18), "negative": -np.ones((6, 3)), "zero": np.zeros((6, 3)),
@@ -662,6 +663,7 @@ valid_kwargs = st.fixed_dictionaries(
         "max_tilt_deg": st.floats(0.0, 180.0, exclude_min=True),
         "max_position_error": st.floats(0.0, 100.0, exclude_min=True),
         "thrust_floor": st.floats(0.0, 1.0),
+        "tilt_limit_deg": st.one_of(st.none(), st.floats(0.0, 90.0, exclude_min=True)),
         "membership_reading": st.sampled_from(["default", "x4"]),
     }
 )

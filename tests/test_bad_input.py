@@ -70,6 +70,8 @@ ENV_KWARGS = [
     ({"motor_tau": -0.01}, ValueError, ["motor_tau"]),
     ({"membership_reading": "x5"}, ValueError, ["membership_reading", "did you mean 'x4'"]),
     ({"thrust_floor": 2.0}, ValueError, ["thrust_floor"]),
+    ({"tilt_limit_deg": 95.0}, ValueError, ["tilt_limit_deg", "90"]),
+    ({"tilt_limit_deg": 0.0}, ValueError, ["tilt_limit_deg"]),
     ({"render_mode": "rgb"}, ValueError, ["render_mode", "did you mean 'rgb_array'"]),
     ({"render_mode": "ansi"}, ValueError, ["render_mode", "human", "rgb_array"]),
 ]

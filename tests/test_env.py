@@ -273,6 +273,33 @@ def test_paper_step_truncates_at_its_duration_and_reports_its_metrics():
         env.step(zero)
 
 
+def test_tilt_limit_clips_the_desired_angles_as_simulate_does():
+    # the paper step asks for about 6 deg of desired roll/pitch: a 3 deg limit bites
+    free = QuadFLCEnv(scenario="paper-step")
+    clipped = QuadFLCEnv(scenario="paper-step", tilt_limit_deg=3.0)
+    zero = np.zeros(6, np.float32)
+    peaks = []
+    for env in (free, clipped):
+        env.reset(seed=0)
+        peak = 0.0
+        for _ in range(300):
+            obs, _, terminated, truncated, info = env.step(zero)
+            peak = max(peak, float(np.abs(obs[14:16]).max()))
+            assert not (terminated or truncated)
+        peaks.append(peak)
+    assert peaks[0] > math.radians(5.0)
+    assert peaks[1] == pytest.approx(math.radians(3.0), rel=1e-12)
+    # the env flies the cascade simulate() flies with the same limit
+    clipped.reset(seed=0)
+    while True:
+        *_, terminated, truncated, info = clipped.step(zero)
+        if terminated or truncated:
+            break
+    log = simulate("paper-step", FLCCascade(tilt_limit_deg=3.0))
+    assert info["episode_metrics"]["ise_position"] == pytest.approx(log.metrics["ise_position"], rel=1e-9)
+    assert log.metrics["ise_position"] != pytest.approx(simulate("paper-step", FLCCascade()).metrics["ise_position"], rel=1e-3)
+
+
 def check_terminal_step(obs, reward, terminated, truncated, info, env: QuadFLCEnv) -> None:
     assert terminated and not truncated
     assert info["termination_reason"] in TERMINATION_REASONS

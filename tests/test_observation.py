@@ -13,10 +13,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 from quad_env import Scenario
-from quad_env.envs.config import OBSERVATIONS, ObservationFeatures
+from quad_env.envs.batch import REWARD_TERMS, reward_lower_bound
+from quad_env.envs.config import OBSERVATIONS, ObservationFeatures, RewardWeights
 from quad_env.envs.env import OBS_LABELS, QuadFLCEnv
 from quad_env.envs.vector import QuadFLCVectorEnv
-from quad_env.trajectory import Helix
+from quad_env.trajectory import Helix, Setpoint
 from tests.test_custom_trajectory import UserHelix
 
 CONTROL_MODES = ("gains", "residual", "direct", "rates")
@@ -184,6 +185,50 @@ def test_tilt_and_spin_terms_integrate_the_state_after_every_dt(decimation):
         assert sum(info[k] for k in terms) == pytest.approx(reward, rel=1e-12)
         if terminated or truncated:
             break
+
+
+@pytest.mark.parametrize("decimation", [1, 5])
+def test_position_abs_term_integrates_the_position_error_after_every_dt(decimation):
+    target = np.array([1.0, -0.5, 2.0])
+    x0 = np.zeros(12)
+    x0[10] = 1.5
+    scenario = Scenario("point", Setpoint(*target, 0.0), x0, duration=3.0)
+    env = QuadFLCEnv(scenario=scenario, decimation=decimation, reward_weights={"position_abs": 3.0})
+    env.reset(seed=4)
+    b = env.unwrapped._batch
+    b.record_substeps()
+    for _ in range(20):
+        _, reward, terminated, truncated, info = env.step(np.zeros(6, np.float32))
+        x = b.trace[0]  # the state after each dt of this step
+        err = np.linalg.norm(x[:, [6, 8, 10]] - target, axis=1)
+        assert info["reward_position_abs"] == pytest.approx(-0.01 * 3.0 * err.sum(), rel=1e-12)
+        assert info["reward_position"] == pytest.approx(-0.01 * (err**2).sum(), rel=1e-12)
+        assert sum(info[k] for k in REWARD_TERMS) == pytest.approx(reward, rel=1e-12)
+        assert not (terminated or truncated)
+
+
+def test_position_abs_is_charged_on_termination_and_counted_in_the_lower_bound():
+    action = np.array([1.0, 1.0, -1.0, 0.0], np.float32)  # full thrust and a roll: leaves the limits
+
+    def crash(weights):
+        env = QuadFLCEnv(control="direct", reward_weights=weights)
+        env.reset(seed=0)
+        for _ in range(1000):
+            _, reward, terminated, _, info = env.step(action)
+            if terminated:
+                return env.unwrapped.config, reward, info
+        raise AssertionError("the episode did not end")
+
+    cfg, reward, info = crash(RewardWeights(termination=2.0, position_abs=4.0))
+    plain_cfg, _, plain = crash(RewardWeights(termination=2.0))
+    lim = cfg.max_position_error
+    # the same charged time, charged lim^2 + 4 lim per second instead of lim^2
+    assert plain["reward_termination"] < 0.0
+    assert info["reward_termination"] == pytest.approx(plain["reward_termination"] * (lim**2 + 4.0 * lim) / lim**2, rel=1e-12)
+    duration = 10.0
+    extra = reward_lower_bound(plain_cfg, duration) - reward_lower_bound(cfg, duration)
+    assert extra == pytest.approx(cfg.dt_env * 4.0 * lim + 2.0 * 4.0 * lim * duration, rel=1e-12)
+    assert reward >= reward_lower_bound(cfg, duration)
 
 
 def test_tilt_and_spin_are_off_by_default_and_change_nothing_else():

@@ -293,7 +293,7 @@ def env_settings(config) -> dict[str, Any]:
     return {"control": config.control, "dt": config.dt, "decimation": config.decimation, "gain_range": config.gain_range,
             "residual_scale": config.residual_scale, "base_gains": config.base_gains,
             "membership_reading": config.cascade.membership_scale, "thrust_floor": config.cascade.thrust_floor,
-            "u_scale": config.u_scale, "observation": config.observation}
+            "tilt_limit": config.cascade.tilt_limit, "u_scale": config.u_scale, "observation": config.observation}
 
 
 def _short(value: Any) -> str:

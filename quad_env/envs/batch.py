@@ -44,7 +44,7 @@ from quad_env.trajectory import AXIS_COEFFS, SineSum, check_trajectory, referenc
 
 NONFINITE_ACTION_REASON = "non_finite_action"
 REWARD_TERMS = ("reward_position", "reward_yaw", "reward_effort", "reward_smoothness", "reward_termination", "reward_tilt",
-                "reward_spin")
+                "reward_spin", "reward_position_abs")
 #: episode metrics reported at the end of each episode (see QuadFLCEnv's docstring and
 #: quad_env.core.episode_table); ``ise_position`` and ``rmse_position`` charge a failure
 EPISODE_METRICS = ("ise_x", "ise_y", "ise_z", "ise_psi", "ise_position", "ise_position_flown", "iae_position",
@@ -109,7 +109,7 @@ class EnvBatch:
         self._custom_idx: list[int] = []
         self.is_custom = np.zeros(n, dtype=np.bool_)
         w = config.reward_weights
-        self.weights = np.array([w.position, w.yaw, w.effort, w.smoothness, w.termination, w.tilt, w.spin])
+        self.weights = np.array([w.position, w.yaw, w.effort, w.smoothness, w.termination, w.tilt, w.spin, w.position_abs])
         self.rates = config.rate_params
         self.reward = np.zeros(n)
         self.reward_terms = np.zeros((len(REWARD_TERMS), n))
@@ -344,8 +344,9 @@ def reward_lower_bound(config: EnvConfig, episode_duration: float) -> float:
     w = config.reward_weights
     e2 = config.max_position_error**2
     per_dt = (w.position * e2 + w.yaw * math.pi**2 + w.effort * EFFORT_CAP + w.tilt * 2.0 * config.max_tilt**2
-              + w.spin * SPIN_CAP)
-    return -(config.dt_env * (per_dt + w.smoothness * 4.0 * config.action_size) + w.termination * w.position * e2 * episode_duration)
+              + w.spin * SPIN_CAP + w.position_abs * config.max_position_error)
+    charge = w.position * e2 + w.position_abs * config.max_position_error
+    return -(config.dt_env * (per_dt + w.smoothness * 4.0 * config.action_size) + w.termination * charge * episode_duration)
 
 
 def observation_bounds(config: EnvConfig | None = None) -> tuple[np.ndarray, np.ndarray]:

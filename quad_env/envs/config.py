@@ -41,19 +41,21 @@ INTEGRAL_BOUND = 10.0
 @dataclass(frozen=True)
 class RewardWeights:
     """Per-step reward: minus the integral over the env step, at the ``dt`` resolution, of
-    ``position |e_p|^2 + yaw e_psi^2 + effort |u_n|^2 + tilt (phi^2 + theta^2) + spin |omega|^2``,
-    minus ``smoothness |a - a_prev|^2 dt_env``.
+    ``position |e_p|^2 + yaw e_psi^2 + effort |u_n|^2 + tilt (phi^2 + theta^2) + spin |omega|^2
+    + position_abs |e_p|``, minus ``smoothness |a - a_prev|^2 dt_env``.
 
     ``|e_p|`` is the position error (m, capped at the position limit), ``e_psi`` the wrapped yaw
     error (rad), ``u_n`` the commanded U normalised about hover (see the env docstring, capped at
     100), phi and theta the roll and pitch (rad), ``|omega|^2 = dphi^2 + dtheta^2 + dpsi^2``
-    ((rad/s)^2, capped at 100) and ``a`` the action.  ``tilt`` and ``spin`` are 0 by default:
-    shaping terms for learning (the scoreboard scores the position error alone).  The errors are
+    ((rad/s)^2, capped at 100) and ``a`` the action.  ``tilt``, ``spin`` and ``position_abs`` are
+    0 by default: shaping terms for learning (the scoreboard scores the position error alone).
+    ``position_abs`` charges the error itself, not its square, so a small steady error (a few cm)
+    still costs in proportion: the squared term alone barely sees it next to the transients.  The errors are
     sampled after every ``dt`` step, whatever the decimation, so
     the sum over an episode is minus a weighted ISE with the same definition for every
     controller.  On termination the episode
     gets ``termination`` times the cost of the position error staying at its limit for the
-    remaining time, so ending an episode early never pays.  Each weight is in [0, 1e6].
+    remaining time (its squared and absolute terms), so ending an episode early never pays.  Each weight is in [0, 1e6].
     """
 
     position: float = 1.0
@@ -63,9 +65,10 @@ class RewardWeights:
     termination: float = 1.0
     tilt: float = 0.0
     spin: float = 0.0
+    position_abs: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("position", "yaw", "effort", "smoothness", "termination", "tilt", "spin"):
+        for name in ("position", "yaw", "effort", "smoothness", "termination", "tilt", "spin", "position_abs"):
             object.__setattr__(self, name, check_number(f"reward_weights.{name}", getattr(self, name), low=0.0, high=MAX_REWARD_WEIGHT))
 
 
@@ -275,6 +278,7 @@ def make_config(
     membership_reading: str,
     thrust_floor: float,
     observation: str | ObservationFeatures | dict = "paper",
+    tilt_limit_deg: float | None = None,
 ) -> EnvConfig:
     """Every kwarg checked (quad_env._validation) before anything is built.  Bounds beyond each
     class's own: dt in [1e-6, 0.05] s, decimation an integer in [1, 1000], the task's duration
@@ -307,10 +311,12 @@ def make_config(
     nonfinite_action = check_choice("nonfinite_action", nonfinite_action, NONFINITE_ACTION)
     reading = check_choice("membership_reading", membership_reading, ("default", "x4"))
     thrust_floor = check_number("thrust_floor", thrust_floor, low=0.0, high=1.0)
+    if tilt_limit_deg is not None:
+        tilt_limit_deg = check_number("tilt_limit_deg", tilt_limit_deg, low=0.0, low_open=True, high=90.0, unit="deg")
     gains = _base_gains(base_gains)
     features = _observation(observation)
     cascade = CascadeSpec(LAW_FLC, gains, qp.mass, qp.gravity, 1.0 if reading == "default" else 4.0,
-                          math.pi / 2, thrust_floor=thrust_floor)
+                          math.pi / 2 if tilt_limit_deg is None else math.radians(tilt_limit_deg), thrust_floor=thrust_floor)
     return EnvConfig(
         task=task, params=qp, param_randomization=param_randomization, disturbance=disturbance, dt=dt,
         decimation=decimation, control=control, mode=CONTROL_MODES[control], gain_range=gain_range,

@@ -88,19 +88,19 @@ class QuadFLCEnv(gym.Env):
 
     ## Rewards
 
-    ``r = -sum_j dt (w_p |e_p|^2 + w_psi e_psi^2 + w_u |u_n|^2 + w_tilt (phi^2 + theta^2) + w_spin |omega|^2)
-    - dt_env w_a |a - a_prev|^2``, the sum over the ``decimation`` substeps j of the env step with
+    ``r = -sum_j dt (w_p |e_p|^2 + w_psi e_psi^2 + w_u |u_n|^2 + w_tilt (phi^2 + theta^2) + w_spin |omega|^2
+    + w_abs |e_p|) - dt_env w_a |a - a_prev|^2``, the sum over the ``decimation`` substeps j of the env step with
     the errors taken after each ``dt`` step, ``u_n = (U_cmd - U_hover) / u_scale`` and
-    ``omega = (dphi, dtheta, dpsi)`` (weights in :class:`RewardWeights`: 1, 0.1, 0.01, 0, 0, 0.01;
-    tilt and spin are shaping terms, off by default), summed over the dt steps flown within the limits.  An episode's return is
+    ``omega = (dphi, dtheta, dpsi)`` (weights in :class:`RewardWeights`: 1, 0.1, 0.01, 0, 0, 0, 0.01;
+    tilt, spin and abs are shaping terms, off by default), summed over the dt steps flown within the limits.  An episode's return is
     minus a weighted ISE, defined the same way whatever the decimation; ``info["episode_metrics"]``
-    uses the same sampling.  A terminated episode also gets ``-w_term w_p max_position_error^2
-    T_charged``, T_charged the time from the dt that left the limits to the episode's end.  Every
+    uses the same sampling.  A terminated episode also gets ``-w_term (w_p max_position_error^2
+    + w_abs max_position_error) T_charged``, T_charged the time from the dt that left the limits to the episode's end.  Every
     term is capped (|e_p| at the limit, e_psi at pi, |u_n|^2 and |omega|^2 at 100 per dt, the tilt by its
     limit), so every reward lies in
     ``[quad_env.envs.batch.reward_lower_bound(config, T), 0]`` (docs/scoring.md).  Each term is in
     ``info`` as ``reward_position``, ``reward_yaw``, ``reward_effort``, ``reward_smoothness``,
-    ``reward_termination``, ``reward_tilt``, ``reward_spin``.
+    ``reward_termination``, ``reward_tilt``, ``reward_spin``, ``reward_position_abs``.
 
     ## Starting State
 
@@ -145,6 +145,7 @@ class QuadFLCEnv(gym.Env):
     | ``nonfinite_action`` | str | ``"raise"`` | ``"raise"`` or ``"terminate"`` |
     | ``membership_reading`` | str | ``"default"`` | FLC membership functions: ``"default"`` or ``"x4"`` |
     | ``thrust_floor`` | float | 0.5 | floor on U1 in the Eq. 5 inversion, fraction of m g |
+    | ``tilt_limit_deg`` | float or None | None | clips the FLC's desired roll and pitch (deg, in (0, 90]; None: the paper, no clip) |
     | ``observation`` | str, ObservationFeatures or dict | ``"paper"`` | ``"paper"`` (23 entries), ``"extended"``, or the features to append |
     | ``render_mode`` | str or None | None | ``"rgb_array"`` or ``"human"`` |
 
@@ -179,6 +180,7 @@ class QuadFLCEnv(gym.Env):
         membership_reading: str = "default",
         thrust_floor: float = 0.5,
         observation: str | ObservationFeatures | dict = "paper",
+        tilt_limit_deg: float | None = None,
         render_mode: str | None = None,
     ) -> None:
         if render_mode is not None:
@@ -186,7 +188,7 @@ class QuadFLCEnv(gym.Env):
         self.config: EnvConfig = make_config(
             scenario, params, param_randomization, disturbance, dt, decimation, control, gain_range, residual_scale,
             base_gains, reward_weights, motor_tau, max_tilt_deg, max_position_error, nonfinite_action,
-            membership_reading, thrust_floor, observation,
+            membership_reading, thrust_floor, observation, tilt_limit_deg,
         )  # fmt: skip
         self.render_mode = render_mode
         # (per instance: RecordVideo and human rendering play one frame per env step)
