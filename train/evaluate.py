@@ -36,17 +36,16 @@ paired bootstrap interval.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from quad_env.disturbance import Disturbance
 from quad_env.envs.batch import EPISODE_METRICS
+from quad_env.envs.recording import FlightRecorder
 from quad_env.envs.vector import QuadFLCVectorEnv
 from quad_env.scenarios import PAPER_SCENARIOS, ParamRandomization, Scenario, TaskDistribution
-from quad_env.simulate import FlightLog, compute_metrics
-from quad_env.trajectory import SineSum, reference_table
+from quad_env.simulate import FlightLog
 
 #: named random tasks: the env's default task, and the same with a disturbance in every episode
 TASKS: dict[str, TaskDistribution] = {
@@ -149,79 +148,31 @@ def evaluate(contender: Contender, episodes: Sequence[Episode], env_kwargs: dict
             venv = QuadFLCVectorEnv(num_envs=len(chunk), scenario=resolve_task(ep0.task), params=ep0.params,
                                     param_randomization=ep0.param_randomization,
                                     **{**shared, **contender.env_kwargs, **dict(ep0.env_kwargs)})
-            batch = venv._batch  # (the vector env's state, for the substep recorder)
-            if record:
-                batch.record_substeps()
+            recorder = FlightRecorder(venv, contender.name) if record else None
             policy = contender.make_policy(venv)
-            obs, _ = venv.reset(seed=[episodes[k].seed for k in chunk])
+            stepper = recorder if recorder is not None else venv
+            obs, _ = stepper.reset(seed=[episodes[k].seed for k in chunk])
             n = len(chunk)
-            recorders = [_Recorder(batch, j) for j in range(n)] if record else None
             done = np.zeros(n, dtype=bool)
             returns = np.zeros(n)
             state = None
             starts = np.ones(n, dtype=bool)
             while not done.all():
                 action, state = policy.predict(obs, state, starts, deterministic=True)
-                obs, reward, terminated, truncated, info = venv.step(action)
+                obs, reward, terminated, truncated, info = stepper.step(action)
                 returns += np.where(done, 0.0, reward)
-                if recorders is not None:
-                    for j in np.nonzero(~done)[0]:
-                        recorders[j].add(batch.trace[j])
                 ended = (terminated | truncated) & ~done
                 for j in np.nonzero(ended)[0]:
                     ep = episodes[chunk[j]]
                     metrics = {key: float(info[key][j]) for key in EPISODE_METRICS}
                     reason = str(info["termination_reason"][j]) if terminated[j] else ""
-                    log = recorders[j].log(contender.name, ep.task_name, venv.config) if recorders is not None else None
+                    log = replace(info["flight"][j], scenario=ep.task_name) if recorder is not None else None
                     results[chunk[j]] = EpisodeResult(contender.name, ep.task_name, ep.seed, bool(terminated[j]), reason,
                                                       float(returns[j]), metrics, log)
                 done |= ended
                 starts = terminated | truncated
             venv.close()
     return results  # type: ignore[return-value]
-
-
-class _Recorder:
-    """One env's flight from its substep trace (quad_env.core.TRACE_SIZE), taken at reset."""
-
-    def __init__(self, batch, i: int) -> None:
-        self.i = i
-        self.x0 = batch.x[i].copy()
-        scenario = batch.scenarios[i]
-        # a task drawn by the compiled sampler is in the batch's arrays only
-        self.trajectory = scenario.trajectory if scenario is not None else SineSum(batch.coefs[i].copy(), "drawn")
-        self.terms = batch.terms[i].copy()
-        self.rows: list[np.ndarray] = []
-
-    def add(self, trace: np.ndarray) -> None:
-        self.rows.append(trace.copy())
-
-    def log(self, controller: str, scenario: str, config) -> FlightLog:
-        trace = np.concatenate(self.rows)
-        live = trace[:, 22] != 0.0
-        failed = not live.all()
-        k = int(np.argmin(live)) + 1 if failed else len(trace)  # the dt steps logged: to the one that left the limits
-        trace = trace[:k]
-        t = np.arange(k + 1) * config.dt
-        refs = reference_table(self.trajectory, t)  # (x_d, y_d, z_d, psi_d) and their rates, as simulate() logs them
-        states = np.concatenate([self.x0[None], trace[:, :16]])
-        disturbance = _Terms(self.terms)
-        return FlightLog(
-            scenario=scenario, controller=controller, dt=config.dt, t=t, state=states[:, :12], reference=refs[:, :4],
-            reference_rate=refs[:, 4:], U=trace[:, 16:20], U_applied=states[:, 12:16], desired_angles=trace[:, 20:22],
-            disturbance=disturbance(t), diverged_at=float(t[-1]) if failed else None,
-            disturbance_window=disturbance.active_window(), hover_thrust=float(config.u_hover[0]),
-        )
-
-
-class _Terms(Disturbance):
-    """A disturbance given by its compiled terms (what a recorded env flew)."""
-
-    def __init__(self, table: np.ndarray) -> None:
-        self.table = table
-
-    def terms(self) -> np.ndarray:
-        return self.table
 
 
 #: the metrics of the comparison table: (key, label, unit)
@@ -271,9 +222,7 @@ def record_flight(contender: Contender, episode: Episode, env_kwargs: dict[str, 
     metrics are in ``metrics["env_metrics"]``."""
     result = evaluate(contender, [episode], env_kwargs, record=True)[0]
     log = result.log
-    metrics = compute_metrics(log, 0.0)  # (a constant reference is a set-point: compute_metrics tells)
-    metrics["effort"] = result.metrics["effort"]  # (the env's definition: capped per dt, over the time flown)
+    log.metrics["effort"] = result.metrics["effort"]  # (the env's definition: capped per dt, over the time flown)
     decimation = int({**dict(env_kwargs or {}), **contender.env_kwargs, **dict(episode.env_kwargs)}.get("decimation", 1))
-    log.metrics = {**metrics, "hover_thrust": log.hover_thrust, "decimation": decimation, "env_metrics": result.metrics,
-                   "termination_reason": result.termination_reason}
+    log.metrics.update(hover_thrust=log.hover_thrust, decimation=decimation)
     return log
