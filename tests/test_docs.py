@@ -153,11 +153,11 @@ def test_python_comments_carry_no_history():
     assert hits == [], "comments say why, not how the code got here:\n" + "\n".join(hits)
 
 
-# --- the README's controls snippet ---------------------------------------------------------------
-def readme_snippet(name: str) -> str:
-    text = README.read_text(encoding="utf-8")
+# --- the documents' snippets ----------------------------------------------------------------------
+def readme_snippet(name: str, document: Path = README) -> str:
+    text = document.read_text(encoding="utf-8")
     match = re.search(rf"<!-- snippet: {name} -->\s*```python\n(.*?)^```", text, re.MULTILINE | re.DOTALL)
-    assert match, f"README.md has no python block after <!-- snippet: {name} -->"
+    assert match, f"{document.name} has no python block after <!-- snippet: {name} -->"
     return match.group(1)
 
 
@@ -177,3 +177,15 @@ def test_readme_mismatch_snippet_flies_the_vehicle_the_controller_does_not_know(
     assert told.metrics["rmse_z"] < 5e-4
     assert math.isclose(blind.metrics["rmse_z"], 0.033, abs_tol=0.002)
     assert blind.errors[-1, 2] == pytest.approx(0.033, abs=0.002)  # z_d - z > 0: below the reference
+
+
+def test_training_docs_watch_snippet_records_and_plots_the_shipped_gains_model(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    code = readme_snippet("watch", REPO_ROOT / "docs" / "training.md")
+    exec(compile(code, "docs/training.md (watch snippet)", "exec"), ns)  # noqa: S102 - the document's own code
+    flights = list(ns["venv"].flights)
+    assert len(flights) == 8 and (tmp_path / "ppo-gains.png").stat().st_size > 10_000
+    # eight different random tasks, each flown for its 10 s, none crashed
+    assert all(len(f.t) == 1001 and f.diverged_at is None and f.controller == "ppo-gains" for f in flights)
+    assert len({f.reference[0].tobytes() for f in flights}) == 8
