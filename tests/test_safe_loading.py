@@ -145,7 +145,11 @@ def metadata_variant(tmp_path, change) -> pathlib.Path:
     (lambda m: m.pop("obs_normalization"), r"m.zip: metadata has no 'obs_normalization'"),
     (lambda m: m["obs_normalization"]["var"].pop(), r"obs_normalization.var must be 23 finite numbers"),
     (lambda m: m.update(format=1), rf"metadata format 1; this version reads format {METADATA_FORMAT}"),
-    (lambda m: m.update(policy="CnnPolicy"), r"metadata policy 'CnnPolicy'; allowed: 'MlpPolicy'"),
+    (lambda m: m.update(policy="CnnPolicy"), r"metadata policy 'CnnPolicy'; allowed: 'MlpPolicy', 'AnchoredMlpPolicy'"),
+    (lambda m: m.update(policy="AnchoredMlpPolicy"),
+     r"metadata policy 'AnchoredMlpPolicy' with policy_kwargs .*: 'AnchoredMlpPolicy' takes anchored_entries, 'MlpPolicy' does not"),
+    (lambda m: m["policy_kwargs"].update(anchored_entries=[0, 0]),
+     r"policy_kwargs.anchored_entries must be a non-empty list of distinct observation indices \(integers >= 0\), got \[0, 0\]"),
 ])
 def test_bad_metadata_is_refused_in_one_line_before_anything_flies(tmp_path, change, message):
     path = metadata_variant(tmp_path, change)

@@ -75,9 +75,11 @@ def test_a_run_with_the_extended_observation_records_it_and_its_wall_times(tmp_p
         policy.for_env(QuadFLCEnv(control="rates", decimation=2))
 
 
-@pytest.mark.parametrize("eval_episodes, ppo_kwargs", [(0, None), (2, None), (0, {"learning_rate": {"linear": [1e-3, 0.0]}})])
+@pytest.mark.parametrize("eval_episodes, ppo_kwargs", [(0, None), (2, None), (0, {"learning_rate": {"linear": [1e-3, 0.0]}}),
+                                                      (2, {"policy_kwargs": {"anchored_entries": [0, 1, 2]}})])
 def test_resume_after_a_crash_inside_a_checkpoint_save_matches_the_uninterrupted_run(tmp_path, monkeypatch, eval_episodes, ppo_kwargs):
-    """Also with a learning-rate schedule: the resumed run continues it where the crash left it."""
+    """Also with a learning-rate schedule (the resumed run continues it where the crash left it) and
+    with the anchored policy (its anchor is resumed with its weights)."""
     reference = params_of(train(tiny_config(tmp_path, name="uninterrupted", eval_episodes=eval_episodes, ppo_kwargs=ppo_kwargs)))
 
     # the second checkpoint save is interrupted (Ctrl-C) after its temporary file is written, before os.replace

@@ -27,7 +27,9 @@ HYPERPARAMS_FILE = Path(__file__).with_name("hyperparams") / "ppo.yml"
 #: of each name is looked up, never eval()'d
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU"}
 #: the SB3 policy_kwargs a hyperparameter file (or a model's metadata) may set, all JSON-able
-POLICY_KWARGS = ("net_arch", "activation_fn", "log_std_init", "ortho_init")
+POLICY_KWARGS = ("net_arch", "activation_fn", "log_std_init", "ortho_init", "anchored_entries")
+#: the policy class of policy_kwargs with anchored_entries (train.policies.AnchoredMlpPolicy)
+ANCHORED_POLICY = "AnchoredMlpPolicy"
 #: the keys of a mode's section of the hyperparameter file
 HYPERPARAM_KEYS = ("total_timesteps", "num_envs", "env", "ppo", "normalize", "wrappers")
 #: the trajectory families a ``scenario`` section may set ranges of, by key
@@ -235,6 +237,13 @@ def policy_kwargs(section: dict[str, Any] | None) -> dict[str, Any]:
         v = kw["log_std_init"]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v or abs(v) == float("inf"):
             raise ValueError(f"policy_kwargs.log_std_init must be a finite number, got {v!r}")
+    if "anchored_entries" in kw:  # (train.policies.AnchoredMlpPolicy; the observation size is checked on building it)
+        entries = kw["anchored_entries"]
+        if (not isinstance(entries, (list, tuple)) or not entries or not all(_is_index(v) for v in entries)
+                or len(set(entries)) != len(entries)):
+            raise ValueError(f"policy_kwargs.anchored_entries must be a non-empty list of distinct observation indices "
+                             f"(integers >= 0), got {entries!r}")
+        kw["anchored_entries"] = list(entries)
     if "ortho_init" in kw and not isinstance(kw["ortho_init"], bool):
         raise ValueError(f"policy_kwargs.ortho_init must be true or false, got {kw['ortho_init']!r}")
     name = kw.get("activation_fn")
@@ -247,6 +256,16 @@ def policy_kwargs(section: dict[str, Any] | None) -> dict[str, Any]:
 
 def _is_layer_size(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+def _is_index(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def policy_class_name(kwargs: dict[str, Any] | None) -> str:
+    """The SB3 policy class of these ``policy_kwargs``: ``AnchoredMlpPolicy`` (train.policies) with
+    ``anchored_entries``, else ``MlpPolicy``."""
+    return ANCHORED_POLICY if "anchored_entries" in (kwargs or {}) else "MlpPolicy"
 
 
 def policy_kwargs_section(kwargs: dict[str, Any] | None) -> dict[str, Any]:

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from quad_env.core import OBS_SIZE
-from train.config import MODES, check_env_kwargs, policy_kwargs, policy_kwargs_section
+from train.config import ANCHORED_POLICY, MODES, check_env_kwargs, policy_class_name, policy_kwargs, policy_kwargs_section
 from train.config import env_kwargs as env_kwargs_of
 
 #: version 2 adds ``policy`` and ``policy_kwargs``, which loading without unpickling needs
@@ -44,6 +44,8 @@ METADATA_FORMAT = 2
 MODELS_DIR = Path(__file__).resolve().parent.parent / "baselines" / "models"
 #: the SB3 policy class a model may use (SB3's name for ActorCriticPolicy)
 POLICY_CLASS = "MlpPolicy"
+#: the policy classes of a model's metadata, by name: SB3's, and the anchored one (train.policies)
+POLICY_CLASSES = {POLICY_CLASS: "ActorCriticPolicy", ANCHORED_POLICY: "AnchoredMlpPolicy"}
 #: the zip members read, and the largest size (bytes, uncompressed) accepted for each
 ZIP_MEMBERS = {"data": 16 << 20, "policy.pth": 256 << 20}
 #: plain (JSON) values of SB3's ``data`` set on the loaded PPO object, with their allowed types
@@ -114,9 +116,13 @@ def save_model(model, path: Path, *, mode: str, env_kwargs: dict[str, Any], vec_
     if model.get_vec_normalize_env() is not None and vec_normalize is None:
         raise ValueError(f"save_model({path}): the model trains behind a VecNormalize; pass it as vec_normalize, "
                          "or the saved model has no observation normalisation")
-    if type(model.policy).__name__ != "ActorCriticPolicy":
-        raise ValueError(f"save_model({path}): the policy must be SB3's {POLICY_CLASS} (ActorCriticPolicy), "
-                         f"got {type(model.policy).__name__}")
+    if type(model.policy).__name__ not in POLICY_CLASSES.values():
+        raise ValueError(f"save_model({path}): the policy must be SB3's {POLICY_CLASS} (ActorCriticPolicy) or "
+                         f"{ANCHORED_POLICY} (train.policies), got {type(model.policy).__name__}")
+    from train.policies import sync_anchor
+
+    stats = obs_stats(vec_normalize)
+    sync_anchor(model.policy, stats)  # (the anchor of the statistics saved with it)
     buf = io.BytesIO()
     # the saved model must not carry this machine's paths (the TensorBoard directory)
     model.save(buf, exclude=["tensorboard_log"])
@@ -126,10 +132,10 @@ def save_model(model, path: Path, *, mode: str, env_kwargs: dict[str, Any], vec_
         "mode": mode,
         "observation_size": int(model.observation_space.shape[0]),
         "action_size": int(model.action_space.shape[0]),
-        "policy": POLICY_CLASS,
+        "policy": policy_class_name(model.policy_kwargs),
         "policy_kwargs": policy_kwargs_section(model.policy_kwargs),
         "env_kwargs": env_kwargs,
-        "obs_normalization": obs_stats(vec_normalize),
+        "obs_normalization": stats,
         "num_timesteps": int(model.num_timesteps),
         "quadflc_version": quadflc_version(),
         "stable_baselines3_version": package_version("stable_baselines3"),
@@ -175,12 +181,15 @@ def check_metadata(meta: dict[str, Any], path: Path, mode: str | None):
     if meta.get("action_size") != expected_actions:
         raise ValueError(f"{path}: a {meta.get('mode')!r}-mode model must have {expected_actions} actions, "
                          f"its metadata says {meta.get('action_size')}")
-    if meta.get("policy") != POLICY_CLASS:
-        raise ValueError(f"{path}: metadata policy {meta.get('policy')!r}; allowed: {POLICY_CLASS!r}")
+    if meta.get("policy") not in POLICY_CLASSES:
+        raise ValueError(f"{path}: metadata policy {meta.get('policy')!r}; allowed: {', '.join(map(repr, POLICY_CLASSES))}")
     try:
         policy_kwargs(meta.get("policy_kwargs"))
     except ValueError as exc:
         raise ValueError(f"{path}: metadata {exc}") from None
+    if policy_class_name(meta.get("policy_kwargs")) != meta["policy"]:
+        raise ValueError(f"{path}: metadata policy {meta['policy']!r} with policy_kwargs {meta.get('policy_kwargs')}: "
+                         f"{ANCHORED_POLICY!r} takes anchored_entries, {POLICY_CLASS!r} does not")
     check_env_kwargs(meta["mode"], meta.get("env_kwargs", {}), f"{path} metadata")
     try:
         config = model_env_config(meta)
@@ -342,11 +351,13 @@ def build_ppo(meta: dict[str, Any], data: dict[str, Any], config, device: str = 
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     from quad_env.envs.batch import observation_bounds
+    from train.policies import AnchoredMlpPolicy
 
     if data.get("use_sde"):
         raise ValueError("models trained with gSDE (use_sde) are not supported")
     low, high = observation_bounds(config)
-    model = PPO(ActorCriticPolicy, env=None, device=device, _init_setup_model=False)
+    policy = AnchoredMlpPolicy if meta["policy"] == ANCHORED_POLICY else ActorCriticPolicy
+    model = PPO(policy, env=None, device=device, _init_setup_model=False)
     for key, kind in SB3_DATA_FIELDS.items():
         value = data.get(key)
         if kind is bool and isinstance(value, bool):

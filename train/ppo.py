@@ -59,10 +59,11 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from quad_env.envs.sb3 import QuadFLCSB3VecEnv
 from quad_env.scenarios import TaskDistribution
-from train.config import TrainConfig, check_hyperparams, env_kwargs, learning_rate, policy_kwargs
+from train.config import ANCHORED_POLICY, TrainConfig, check_hyperparams, env_kwargs, learning_rate, policy_class_name, policy_kwargs
 from train.evaluate import Contender, Episode, episode_set, evaluate, summarize
 from train.features import raw_adapter, wrap_train_env
 from train.models import PPOPolicy, atomic_write_bytes, obs_stats, package_version, quadflc_version, save_model
+from train.policies import AnchoredMlpPolicy, sync_anchor
 
 CHECKPOINT_DIR = "checkpoints"
 CHECKPOINT_FORMAT = 1
@@ -143,6 +144,7 @@ class TrainingCallback(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         # here the policy has had every update of the steps so far, and no rollout is half-collected
+        sync_anchor(self.model.policy, obs_stats(self.model.get_vec_normalize_env()))
         n = self.model.num_timesteps
         score = None
         best_before = self.best_ise
@@ -418,7 +420,8 @@ def build_model(config: TrainConfig, hp: dict[str, Any], env) -> PPO:
     if "learning_rate" in ppo_kw:
         ppo_kw["learning_rate"] = learning_rate(ppo_kw["learning_rate"])
     tb = str(config.run_dir / "tb") if config.tensorboard else None
-    return PPO("MlpPolicy", env, seed=config.seed, policy_kwargs=pk, tensorboard_log=tb, device="cpu",
+    policy = AnchoredMlpPolicy if policy_class_name(pk) == ANCHORED_POLICY else "MlpPolicy"
+    return PPO(policy, env, seed=config.seed, policy_kwargs=pk, tensorboard_log=tb, device="cpu",
                verbose=config.verbose, **ppo_kw)
 
 
