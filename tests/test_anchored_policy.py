@@ -21,8 +21,9 @@ from train.ppo import train
 ERRORS = list(range(8))  # position, velocity, yaw and yaw-rate errors of the paper observation
 
 
-def tiny_run(tmp_path, anchored_entries, name):
+def tiny_run(tmp_path, anchored_entries, name, **extra):
     policy_kwargs = {"net_arch": [16, 16]} | ({"anchored_entries": anchored_entries} if anchored_entries is not None else {})
+    policy_kwargs |= extra
     config = TrainConfig(mode="residual", total_timesteps=1024, num_envs=4, seed=5, eval_episodes=0, checkpoint_freq=0,
                          run_dir=tmp_path / name, progress_bar=False, tensorboard=False,
                          ppo_kwargs={"n_steps": 64, "batch_size": 64, "n_epochs": 2, "policy_kwargs": policy_kwargs,
@@ -33,7 +34,8 @@ def tiny_run(tmp_path, anchored_entries, name):
 @pytest.fixture(scope="module")
 def models(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("anchored")
-    return {"anchored": tiny_run(tmp, ERRORS, "anchored"), "plain": tiny_run(tmp, None, "plain")}
+    return {"anchored": tiny_run(tmp, ERRORS, "anchored"), "plain": tiny_run(tmp, None, "plain"),
+            "z-free": tiny_run(tmp, ERRORS, "z-free", anchored_actions=[1, 2, 3, 4, 5])}
 
 
 def test_the_mean_action_is_exactly_zero_where_the_anchored_entries_are(models):
@@ -59,14 +61,25 @@ def test_the_mean_action_is_exactly_zero_where_the_anchored_entries_are(models):
     assert np.abs(load_model(models["plain"]).predict(obs)[0]).max() > 1e-4
 
 
+def test_only_the_anchored_actions_vanish_on_the_reference(models):
+    policy = load_model(models["z-free"])
+    obs = np.random.default_rng(1).normal(0.0, 0.5, (64, 23))
+    obs[:, ERRORS] = 0.0
+    action = policy.predict(obs)[0]
+    assert np.all(action[:, 1:] == 0.0) and np.abs(action[:, 0]).min() > 0.0  # the altitude loop's keeps its bias
+    sb3 = PPO.load(models["z-free"], device="cpu")
+    assert sb3.policy.anchored_actions == [1, 2, 3, 4, 5]
+    np.testing.assert_array_equal(sb3.predict(policy.normalize(obs), deterministic=True)[0], action)
+
+
 def test_an_anchored_residual_keeps_the_flc_on_its_set_point(models):
     # from rest on the point: the FLC alone stays there, and so does the FLC with the anchored
     # residual (its action is exactly zero there), while the plain residual pushes it off
     point = np.r_[np.zeros(6), 1.0, 0.0, -0.5, 0.0, 2.0, 0.0]
     scenario = Scenario("hover", Setpoint(1.0, -0.5, 2.0, 0.0), initial_state=point, duration=5.0)
     ise = {}
-    for name, path in models.items():
-        policy = load_model(path)
+    for name in ("anchored", "plain"):
+        policy = load_model(models[name])
         env = QuadFLCEnv(**{**env_kwargs("residual", policy.env_kwargs), "scenario": scenario, "param_randomization": None})
         policy.for_env(env)
         obs, _ = env.reset(seed=0)
@@ -102,3 +115,14 @@ def test_sync_anchor_sets_the_normalised_zero_and_leaves_other_policies_alone(mo
 def test_bad_anchored_entries_are_refused_naming_them(tmp_path, entries, message):
     with pytest.raises(ValueError, match=message):
         tiny_run(tmp_path, entries, "bad")
+
+
+@pytest.mark.parametrize(("entries", "actions", "message"), [
+    (ERRORS, [6], r"anchored_actions must be distinct action indices in 0..5, got \[6\]"),
+    (ERRORS, [], "anchored_actions must be a non-empty list of distinct action indices"),
+    (ERRORS, [True], "anchored_actions must be a non-empty list of distinct action indices"),
+    (None, [1], "anchored_actions needs anchored_entries"),
+])
+def test_bad_anchored_actions_are_refused_naming_them(tmp_path, entries, actions, message):
+    with pytest.raises(ValueError, match=message):
+        tiny_run(tmp_path, entries, "bad", anchored_actions=actions)

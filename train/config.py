@@ -27,7 +27,7 @@ HYPERPARAMS_FILE = Path(__file__).with_name("hyperparams") / "ppo.yml"
 #: of each name is looked up, never eval()'d
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU"}
 #: the SB3 policy_kwargs a hyperparameter file (or a model's metadata) may set, all JSON-able
-POLICY_KWARGS = ("net_arch", "activation_fn", "log_std_init", "ortho_init", "anchored_entries")
+POLICY_KWARGS = ("net_arch", "activation_fn", "log_std_init", "ortho_init", "anchored_entries", "anchored_actions")
 #: the policy class of policy_kwargs with anchored_entries (train.policies.AnchoredMlpPolicy)
 ANCHORED_POLICY = "AnchoredMlpPolicy"
 #: the keys of a mode's section of the hyperparameter file
@@ -244,6 +244,15 @@ def policy_kwargs(section: dict[str, Any] | None) -> dict[str, Any]:
             raise ValueError(f"policy_kwargs.anchored_entries must be a non-empty list of distinct observation indices "
                              f"(integers >= 0), got {entries!r}")
         kw["anchored_entries"] = list(entries)
+    if "anchored_actions" in kw:
+        actions = kw["anchored_actions"]
+        if "anchored_entries" not in kw:
+            raise ValueError("policy_kwargs.anchored_actions needs anchored_entries (the anchored policy's observation entries)")
+        if (not isinstance(actions, (list, tuple)) or not actions or not all(_is_index(v) for v in actions)
+                or len(set(actions)) != len(actions)):
+            raise ValueError(f"policy_kwargs.anchored_actions must be a non-empty list of distinct action indices "
+                             f"(integers >= 0), got {actions!r}")
+        kw["anchored_actions"] = list(actions)
     if "ortho_init" in kw and not isinstance(kw["ortho_init"], bool):
         raise ValueError(f"policy_kwargs.ortho_init must be true or false, got {kw['ortho_init']!r}")
     name = kw.get("activation_fn")
