@@ -126,3 +126,12 @@ def test_bad_anchored_entries_are_refused_naming_them(tmp_path, entries, message
 def test_bad_anchored_actions_are_refused_naming_them(tmp_path, entries, actions, message):
     with pytest.raises(ValueError, match=message):
         tiny_run(tmp_path, entries, "bad", anchored_actions=actions)
+
+
+def test_the_anchored_recipe_is_the_residual_section_with_the_anchor():
+    from train.config import HYPERPARAMS_FILE, load_hyperparams
+
+    anchored = load_hyperparams("residual", HYPERPARAMS_FILE.parent / "residual-anchored.yml")
+    plain = load_hyperparams("residual")
+    assert anchored["ppo"]["policy_kwargs"].pop("anchored_entries") == ERRORS
+    assert anchored == plain

@@ -40,18 +40,20 @@
 # residual: the policy corrects the FLC's outputs every 0.1 s (decimation 10, gamma 0.96: a horizon
 # of about 2.5 s), with small exploration (log_std_init -2: per-step noise of std 0.07 GU) and a
 # crash at 5x the termination penalty; at decimation 2 on the default task 1M steps do not improve
-# on the FLC.
+# on the FLC.  256 envs and batches of 4096 over 6M steps, as for gains: on the validation set seeds
+# 0, 1, 2 fail 2, 0, 0 of 408 episodes (0.39x, 0.25x, 0.26x the FLC over the groups), against 1-3
+# failures and 0.36x at best for seeds 0-6 with 64 envs over 2.5M steps.
 # direct: U1..U4 every 20 ms, with the rates section's settings (below) and a tilt weight of 2 (at
 # 0.5 it flies at a mean maximum tilt of about 45 deg, and fails more often on the validation set).
 #
-# Regenerate a shipped model (the seeds: gains 0, residual 2, direct 0, rates 0; wall times in train/RESULTS.md):
+# Regenerate a shipped model (the seeds: gains 0, residual 1, direct 0, rates 0; wall times in train/RESULTS.md):
 #   quadflc train <mode> --seed <seed> --run-dir RUN --no-progress --eval-freq 500000 --eval-episodes 96 --checkpoint-freq 1000000
 #   python -m train.select RUN --out baselines/models/ppo_<mode>.zip
 # train.select scores the run's final and best models on the validation set (seeds 5000000+, apart
 # from every table's) and ships the one with the fewest failures, then the lowest ISE against the
 # paper FLC.  Training is deterministic: the same command gives the same weights.  The result
 # depends on the seed: on the validation set (408 episodes) gains seeds 0 to 2 fail 0 to 2 times
-# (in the combined group); residual seeds 0 to 6 fail 1 to 3 times (seed 2: once).
+# (in the combined group); residual seeds 0 to 2 fail 2, 0 and 0 times.
 # The learning curves:
 #   python -m train.curves RUN_GAINS RUN_RESIDUAL RUN_DIRECT RUN_RATES --out docs/figures/learning-curves.png
 #
@@ -95,8 +97,8 @@ gains:
     policy_kwargs: {net_arch: [64, 64], activation_fn: tanh, log_std_init: -1.5}
 
 residual:
-  total_timesteps: 2500000
-  num_envs: 64
+  total_timesteps: 6000000
+  num_envs: 256
   env:
     decimation: 10
     param_randomization: {mass_scale: [0.55, 1.6], inertia_scale: [0.8, 2.2], drag_scale: [0.5, 5.5]}
@@ -118,7 +120,7 @@ residual:
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.96}
   ppo:
     n_steps: 64
-    batch_size: 1024
+    batch_size: 4096
     n_epochs: 10
     learning_rate: 3.0e-4
     gamma: 0.96
