@@ -238,21 +238,11 @@ def policy_kwargs(section: dict[str, Any] | None) -> dict[str, Any]:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v or abs(v) == float("inf"):
             raise ValueError(f"policy_kwargs.log_std_init must be a finite number, got {v!r}")
     if "anchored_entries" in kw:  # (train.policies.AnchoredMlpPolicy; the observation size is checked on building it)
-        entries = kw["anchored_entries"]
-        if (not isinstance(entries, (list, tuple)) or not entries or not all(_is_index(v) for v in entries)
-                or len(set(entries)) != len(entries)):
-            raise ValueError(f"policy_kwargs.anchored_entries must be a non-empty list of distinct observation indices "
-                             f"(integers >= 0), got {entries!r}")
-        kw["anchored_entries"] = list(entries)
+        _check_index_list(kw, "anchored_entries", "observation")
     if "anchored_actions" in kw:
-        actions = kw["anchored_actions"]
         if "anchored_entries" not in kw:
             raise ValueError("policy_kwargs.anchored_actions needs anchored_entries (the anchored policy's observation entries)")
-        if (not isinstance(actions, (list, tuple)) or not actions or not all(_is_index(v) for v in actions)
-                or len(set(actions)) != len(actions)):
-            raise ValueError(f"policy_kwargs.anchored_actions must be a non-empty list of distinct action indices "
-                             f"(integers >= 0), got {actions!r}")
-        kw["anchored_actions"] = list(actions)
+        _check_index_list(kw, "anchored_actions", "action")
     if "ortho_init" in kw and not isinstance(kw["ortho_init"], bool):
         raise ValueError(f"policy_kwargs.ortho_init must be true or false, got {kw['ortho_init']!r}")
     name = kw.get("activation_fn")
@@ -269,6 +259,16 @@ def _is_layer_size(v: Any) -> bool:
 
 def _is_index(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _check_index_list(kw: dict[str, Any], key: str, what: str) -> None:
+    """``kw[key]`` as a list of distinct ``what`` indices (ValueError naming ``policy_kwargs.key``)."""
+    values = kw[key]
+    if (not isinstance(values, (list, tuple)) or not values or not all(_is_index(v) for v in values)
+            or len(set(values)) != len(values)):
+        raise ValueError(f"policy_kwargs.{key} must be a non-empty list of distinct {what} indices (integers >= 0), "
+                         f"got {values!r}")
+    kw[key] = list(values)
 
 
 def policy_class_name(kwargs: dict[str, Any] | None) -> str:
