@@ -31,7 +31,7 @@ def write_gif(controller, scenario: str, params: str, dt: float, path: Path, fra
 
     env, policy = flight_policy(controller, scenario, params, dt)
     obs, _ = env.reset(seed=seed)
-    n_steps = int(round(env.unwrapped._batch.scenarios[0].duration / env.unwrapped.config.dt_env))
+    n_steps = int(round(env.unwrapped.scenario.duration / env.unwrapped.config.dt_env))
     stride = max(1, n_steps // frames)
     images = [Image.fromarray(env.render())]
     state, start = None, True

@@ -174,12 +174,13 @@ def test_reset_with_the_same_seed_restarts_the_same_episode():
 # --- reset options ------------------------------------------------------------------------------
 def test_reset_option_scenario_sets_this_episode_only():
     env = QuadFLCEnv()  # the random task
+    assert env.scenario is None  # (before the first reset)
     obs, info = env.reset(seed=0, options={"scenario": "paper-step"})
-    assert info["scenario"] == "paper-step"
+    assert info["scenario"] == env.scenario.name == "paper-step" and env.scenario.duration == 20.0
     np.testing.assert_array_equal(env.state, np.zeros(12))
     np.testing.assert_allclose(obs[0:3], [0.5, 0.5, 3.0], atol=1e-15)
     _, info = env.reset()
-    assert info["scenario"] == "random"
+    assert info["scenario"] == env.scenario.name == "random" and env.scenario.duration == 10.0
     assert not np.array_equal(env.state, np.zeros(12))
 
 

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +24,7 @@ from train.evaluate import Contender, Episode, episode_set, evaluate
 from train.models import load_model, model_env_config, shipped_model
 from train.ppo import TrainingInterrupted, ZeroPolicy, latest_checkpoint, resume, train
 
+ROOT = Path(__file__).resolve().parent.parent
 TINY_PPO = {"n_steps": 32, "batch_size": 64, "n_epochs": 2}
 
 
@@ -49,7 +52,7 @@ def test_training_smoke_run_saves_a_model_that_flies(tmp_path, mode):
     assert meta["mode"] == mode and meta["num_timesteps"] == 256
     assert meta["observation_size"] == model_env_config(meta).observation_size
     run = json.loads((tmp_path / "run" / "run.json").read_text())
-    assert run["seed"] == 3 and run["sessions"][0]["versions"]["stable_baselines3"]
+    assert run["seed"] == 3 and run["sessions"][0]["versions"] == meta["versions"] == models_mod.library_versions()
     assert (tmp_path / "run" / "hyperparams.yml").exists() and (tmp_path / "run" / "evaluations.csv").exists()
     policy = load_model(path, mode=mode)
     env = QuadFLCEnv(**env_kwargs(mode, meta["env_kwargs"]))  # the env of its recorded kwargs
@@ -195,6 +198,46 @@ def test_shipped_model_runs_in_its_env(mode):
         policy.for_env(wrong)
     with pytest.raises(ValueError, match="takes observations of"):
         policy.predict(wrong.reset(seed=0)[0])
+
+
+def lock_pins() -> dict[str, str]:
+    """constraints-lock.txt as {normalised name: version}."""
+    pins = {}
+    for line in (ROOT / "constraints-lock.txt").read_text().splitlines():
+        line = line.split("#")[0].strip()
+        if line:
+            name, sep, version = line.partition("==")
+            assert sep and version, f"constraints-lock.txt: {line!r} is not NAME==VERSION"
+            pins[re.sub(r"[-_.]+", "-", name).lower()] = version
+    return pins
+
+
+def test_the_lock_pins_every_dependency_and_the_cpu_torch():
+    pins = lock_pins()
+    for requirement in metadata.requires("quadflc"):
+        if "extra ==" in requirement and not re.search(r"extra == .(dev|zoo).", requirement):
+            continue  # (the [ray] extra has its own venv and pins)
+        name = re.sub(r"[-_.]+", "-", re.match(r"[A-Za-z0-9_.-]+", requirement).group()).lower()
+        assert name in pins, f"constraints-lock.txt does not pin {name}"
+    cpu = dict(line.split("==") for line in (ROOT / "constraints-cpu.txt").read_text().splitlines() if "==" in line)
+    assert pins["torch"] == cpu["torch"]
+
+
+#: shipped models trained before models recorded their library versions (docs/training.md lists them)
+UNRECORDED_VERSIONS = {"gains", "direct", "rates"}
+
+
+@pytest.mark.parametrize("mode", ["gains", "residual", "direct", "rates"])
+def test_each_shipped_model_was_trained_on_the_locked_versions(mode):
+    meta = json.loads(shipped_model(mode).with_suffix(".json").read_text())
+    if mode in UNRECORDED_VERSIONS:
+        assert "versions" not in meta, "a retrained shipped model: take it off UNRECORDED_VERSIONS and docs/training.md's list"
+        return
+    pins = lock_pins()
+    for package in models_mod.VERSIONED_PACKAGES:
+        trained = meta["versions"][package].split("+")[0]  # (torch's local build tag, e.g. +cpu)
+        assert trained == pins[package.replace("_", "-")], (mode, package)
+    assert meta["versions"]["quadflc"] == models_mod.quadflc_version()
 
 
 def test_loading_a_model_for_the_wrong_mode_or_layout_fails_clearly(tmp_path):

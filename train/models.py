@@ -3,8 +3,8 @@ evaluation, comparison and the CLI fly.
 
 A model ``ppo_gains.zip`` has ``ppo_gains.json`` beside it with the control mode, the observation
 and action sizes, the policy (``MlpPolicy`` and its ``policy_kwargs`` in JSON form, the
-activation function by name), the env kwargs it was trained with, the quadflc version and (with
-VecNormalize) the observation statistics.  The zip is SB3's own format, so ``PPO.load`` opens it.
+activation function by name), the env kwargs it was trained with, the quadflc and library versions it was
+trained on and (with VecNormalize) the observation statistics.  The zip is SB3's own format, so ``PPO.load`` opens it.
 
 :func:`load_model` reads the metadata first and refuses, with a one-line ValueError, a model for
 another mode or observation layout, a policy or env kwargs this version would not build, or
@@ -26,6 +26,7 @@ import io
 import json
 import math
 import os
+import platform
 import tempfile
 import zipfile
 from dataclasses import dataclass
@@ -52,6 +53,8 @@ ZIP_MEMBERS = {"data": 16 << 20, "policy.pth": 256 << 20}
 SB3_DATA_FIELDS = {"gamma": float, "gae_lambda": float, "ent_coef": float, "vf_coef": float, "max_grad_norm": float,
                    "n_steps": int, "batch_size": int, "n_epochs": int, "normalize_advantage": bool, "_n_updates": int}
 #: env kwargs that choose the episode or the vehicle, not what the policy sees or what its actions do
+#: the libraries whose versions a run and a model record (:func:`library_versions`)
+VERSIONED_PACKAGES = ("numpy", "numba", "gymnasium", "stable_baselines3", "torch")
 EPISODE_ENV_KWARGS = ("scenario", "params", "param_randomization", "disturbance", "motor_tau", "reward_weights",
                       "max_tilt_deg", "max_position_error", "nonfinite_action", "render_mode")
 
@@ -74,6 +77,16 @@ def quadflc_version() -> str:
         return tomllib.loads(pyproject.read_text())["project"]["version"]
     except (OSError, KeyError):  # pragma: no cover - neither installed nor in a checkout
         return "unknown"
+
+
+def library_versions() -> dict[str, str | None]:
+    """The versions of Python and of the libraries a training's numbers depend on.  A run's
+    ``run.json`` and a model's metadata record them: the same command on the same versions
+    (``constraints-lock.txt``) gives the same model, bit for bit; other versions give another."""
+    v: dict[str, str | None] = {name: package_version(name) for name in VERSIONED_PACKAGES}
+    v["quadflc"] = quadflc_version()
+    v["python"] = platform.python_version()
+    return v
 
 
 def metadata_path(model_path: Path) -> Path:
@@ -139,6 +152,7 @@ def save_model(model, path: Path, *, mode: str, env_kwargs: dict[str, Any], vec_
         "num_timesteps": int(model.num_timesteps),
         "quadflc_version": quadflc_version(),
         "stable_baselines3_version": package_version("stable_baselines3"),
+        "versions": library_versions(),
         **extra,
     }
     atomic_write_bytes(path, buf.getvalue())

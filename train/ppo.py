@@ -39,7 +39,6 @@ import io
 import json
 import os
 import pickle
-import platform
 import random
 import shlex
 import shutil
@@ -62,13 +61,12 @@ from quad_env.scenarios import TaskDistribution
 from train.config import ANCHORED_POLICY, TrainConfig, check_hyperparams, env_kwargs, learning_rate, policy_class_name, policy_kwargs
 from train.evaluate import Contender, Episode, episode_set, evaluate, summarize
 from train.features import raw_adapter, wrap_train_env
-from train.models import PPOPolicy, atomic_write_bytes, obs_stats, package_version, quadflc_version, save_model
+from train.models import PPOPolicy, atomic_write_bytes, library_versions, obs_stats, save_model
 from train.policies import AnchoredMlpPolicy, sync_anchor
 
 CHECKPOINT_DIR = "checkpoints"
 CHECKPOINT_FORMAT = 1
 CHECKPOINT_FILES = ("state.json", "arrays.npz", "policy.pth", "optimizer.pth")
-VERSIONED_PACKAGES = ("numpy", "numba", "gymnasium", "stable_baselines3", "torch", "quadflc")
 
 
 # 1. the environments -----------------------------------------------------------------------------
@@ -387,18 +385,11 @@ def load_checkpoint(path: Path, model: PPO) -> dict[str, Any]:
 
 
 # 3. the run record ----------------------------------------------------------------------------------
-def versions() -> dict[str, str | None]:
-    v: dict[str, str | None] = {name: package_version(name) for name in VERSIONED_PACKAGES}
-    v["quadflc"] = quadflc_version()
-    v["python"] = platform.python_version()
-    return v
-
-
 def record_session(run_dir: Path, config: TrainConfig, event: str, **extra) -> None:
     path = run_dir / "run.json"
     record = json.loads(path.read_text()) if path.exists() else {"seed": config.seed, "mode": config.mode, "sessions": []}
     record["sessions"].append({"event": event, "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                               "command": shlex.join(sys.argv), "versions": versions(), **extra})
+                               "command": shlex.join(sys.argv), "versions": library_versions(), **extra})
     atomic_write_bytes(path, (json.dumps(record, indent=2) + "\n").encode())
 
 

@@ -271,6 +271,11 @@ class QuadFLCEnv(gym.Env):
         return self._batch.x[0, :12].copy()
 
     @property
+    def scenario(self) -> Scenario | None:
+        """The scenario flown this episode (drawn from the task at reset; None before the first reset)."""
+        return self._batch.scenarios[0]
+
+    @property
     def vehicle(self) -> QuadParams:
         """The parameters of the vehicle flown this episode (after domain randomisation)."""
         return self._batch.vehicle[0]
