@@ -12,6 +12,8 @@ import pytest
 
 from train.compare import (
     POOLED,
+    failed_by_all,
+    failed_by_all_lines,
     README_MARKERS,
     publish_results,
     read_results,
@@ -21,7 +23,7 @@ from train.compare import (
     run_comparison,
     shipped_metadata,
 )
-from train.evaluate import paired_change
+from train.evaluate import EpisodeResult, paired_change
 from train.suite import GROUPS, robustness_episodes
 
 REPO = Path(__file__).resolve().parent.parent
@@ -62,6 +64,19 @@ def test_publish_writes_the_documents_from_a_comparison(tmp_path):
         assert f"| {g.name} |" in text
     rows, info = read_results(repo / "train" / "results")
     assert text == results_document(rows, info, shipped_metadata(repo))
+
+
+def test_the_episodes_every_controller_fails_are_named_by_seed():
+    def results(name, failed):
+        return [EpisodeResult(name, "combined", 100 + k, f, "tilt_limit" if f else "", -1.0) for k, f in enumerate(failed)]
+
+    per_set = {"combined": {"a": results("a", [True, True, False]), "b": results("b", [False, True, True])},
+               "faster": {"a": results("a", [True]), "b": results("b", [False])},
+               "alone": {"a": results("a", [True])}}  # (one contender: nothing to compare)
+    assert failed_by_all(per_set) == {"combined": [101]}
+    assert failed_by_all_lines({"failed_by_all": {"combined": [101]}}) == ["* Failed by every controller (1 episode): combined: seed 101."]
+    assert failed_by_all_lines({"failed_by_all": {}}) == ["* Every episode is flown to its end by at least one controller."]
+    assert failed_by_all_lines({}) == []
 
 
 def test_paired_change_is_the_change_of_the_means_with_an_interval_around_it():

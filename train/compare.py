@@ -132,7 +132,8 @@ def run_comparison(out_dir: Path, n_random: int = 200, n_suite: int = 50, models
             episodes_rows += [r.row() | {"set": set_name} for r in results]
     rows = summary_rows(per_set, [name for name in sets if name in SUITE_GROUPS])
     info = {"dt": shared["dt"], "n_random": n_random, "n_suite": n_suite, "decimations": decimations(cons),
-            "descriptions": {c.name: c.description for c in cons}, "wall_time_s": round(time.perf_counter() - t0, 1)}
+            "descriptions": {c.name: c.description for c in cons}, "failed_by_all": failed_by_all(per_set),
+            "wall_time_s": round(time.perf_counter() - t0, 1)}
     _write_csv(out_dir / "comparison.csv", rows)
     _write_csv(out_dir / "episodes.csv", episodes_rows)
     (out_dir / "comparison.json").write_text(json.dumps(info, indent=2) + "\n")
@@ -144,6 +145,20 @@ def run_comparison(out_dir: Path, n_random: int = 200, n_suite: int = 50, models
 
 
 SUITE_GROUPS = tuple(g.name for g in GROUPS)
+
+
+def failed_by_all(per_set: dict[str, dict[str, list[EpisodeResult]]]) -> dict[str, list[int]]:
+    """The seeds of the episodes that every contender fails, by set (sets with none left out; none
+    with fewer than two contenders): where no controller of the table reaches the end."""
+    out = {}
+    for set_name, by_contender in per_set.items():
+        results = list(by_contender.values())
+        if len(results) < 2:
+            continue
+        seeds = [eps[0].seed for eps in zip(*results) if all(r.failed for r in eps)]
+        if seeds:
+            out[set_name] = seeds
+    return out
 
 
 def summary_rows(per_set: dict[str, dict[str, list[EpisodeResult]]], suite: Sequence[str]) -> list[dict[str, Any]]:
@@ -305,6 +320,18 @@ def reading(rows: Sequence[dict[str, Any]], detail: bool = True) -> list[str]:
     return lines
 
 
+def failed_by_all_lines(info: dict[str, Any]) -> list[str]:
+    """The reading's line on the episodes no contender flies to the end (``info["failed_by_all"]``)."""
+    unflown = info.get("failed_by_all")
+    if unflown is None:
+        return []
+    if not unflown:
+        return ["* Every episode is flown to its end by at least one controller."]
+    where = "; ".join(f"{s}: seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}" for s, seeds in unflown.items())
+    n = sum(map(len, unflown.values()))
+    return [f"* Failed by every controller ({n} episode{'s' if n > 1 else ''}): {where}."]
+
+
 def results_document(rows: Sequence[dict[str, Any]], info: dict[str, Any], models: dict[str, dict[str, Any]]) -> str:
     """The whole of ``train/RESULTS.md``: how it was made, the contenders, the training records of
     the shipped models (their metadata), the robustness groups, the tables and their reading."""
@@ -331,7 +358,7 @@ def results_document(rows: Sequence[dict[str, Any]], info: dict[str, Any], model
     out += ["", "## The robustness suite", "", "Held-out groups just outside the training distribution (`train/suite.py`); "
             "model mismatch is not told to the controller.", "", "| group | what |", "|---|---|"]
     out += [f"| {g.name} | {g.description} |" for g in GROUPS]
-    out += ["", "## Reading", "", *reading(rows), "", "## Tables", "", markdown_tables(rows, info)]
+    out += ["", "## Reading", "", *reading(rows), *failed_by_all_lines(info), "", "## Tables", "", markdown_tables(rows, info)]
     return "\n".join(out) + "\n"
 
 
