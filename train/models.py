@@ -3,8 +3,9 @@ evaluation, comparison and the CLI fly.
 
 A model ``ppo_gains.zip`` has ``ppo_gains.json`` beside it with the control mode, the observation
 and action sizes, the policy (``MlpPolicy`` and its ``policy_kwargs`` in JSON form, the
-activation function by name), the env kwargs it was trained with, the quadflc and library versions it was
-trained on and (with VecNormalize) the observation statistics.  The zip is SB3's own format, so ``PPO.load`` opens it.
+activation function by name), the env kwargs it was trained with, the quadflc and library
+versions it was trained on and (with VecNormalize) the observation statistics.  The zip is SB3's
+own format, so ``PPO.load`` opens it.
 
 :func:`load_model` reads the metadata first and refuses, with a one-line ValueError, a model for
 another mode or observation layout, a policy or env kwargs this version would not build, or
@@ -52,9 +53,9 @@ ZIP_MEMBERS = {"data": 16 << 20, "policy.pth": 256 << 20}
 #: plain (JSON) values of SB3's ``data`` set on the loaded PPO object, with their allowed types
 SB3_DATA_FIELDS = {"gamma": float, "gae_lambda": float, "ent_coef": float, "vf_coef": float, "max_grad_norm": float,
                    "n_steps": int, "batch_size": int, "n_epochs": int, "normalize_advantage": bool, "_n_updates": int}
-#: env kwargs that choose the episode or the vehicle, not what the policy sees or what its actions do
 #: the libraries whose versions a run and a model record (:func:`library_versions`)
 VERSIONED_PACKAGES = ("numpy", "numba", "gymnasium", "stable_baselines3", "torch")
+#: env kwargs that choose the episode or the vehicle, not what the policy sees or what its actions do
 EPISODE_ENV_KWARGS = ("scenario", "params", "param_randomization", "disturbance", "motor_tau", "reward_weights",
                       "max_tilt_deg", "max_position_error", "nonfinite_action", "render_mode")
 
