@@ -12,9 +12,9 @@ import pytest
 
 from train.compare import (
     POOLED,
+    README_MARKERS,
     failed_by_all,
     failed_by_all_lines,
-    README_MARKERS,
     publish_results,
     read_results,
     readme_block,
