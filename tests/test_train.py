@@ -224,7 +224,7 @@ def test_the_lock_pins_every_dependency_and_the_cpu_torch():
 
 
 #: shipped models trained before models recorded their library versions (docs/training.md lists them)
-UNRECORDED_VERSIONS = {"gains", "direct", "rates"}
+UNRECORDED_VERSIONS = {"direct", "rates"}
 
 
 @pytest.mark.parametrize("mode", ["gains", "residual", "direct", "rates"])
