@@ -31,7 +31,7 @@
 # and the learning rate falls linearly from 3e-4 to 0 (at a constant 3e-4 the held-out score of
 # seed 0 is best near 1.5M steps and degrades after).  256 envs and batches of 4096 over 6M steps
 # take the wall time of 64 envs over 3M and make the result far less dependent on the seed: on the
-# validation set seeds 0, 1, 2 fail 0, 2, 1 of 408 episodes (0.34-0.35x the FLC over the groups),
+# validation set seeds 0 to 7 fail 0 to 3 of 408 episodes (0.34-0.38x the FLC over the groups),
 # against 0 for seed 0 and 2-7 for seeds 1-7 with 64 envs (0.35x, and 0.40-0.65x).  On the
 # validation set (seeds 5000000+) a run with termination weight 5, no tilt penalty and initial
 # offsets up to 2 m crashed in 1 of 16 episodes of the 2 m steps at 0.14 s (the policy's high x/y
@@ -46,14 +46,14 @@
 # direct: U1..U4 every 20 ms, with the rates section's settings (below) and a tilt weight of 2 (at
 # 0.5 it flies at a mean maximum tilt of about 45 deg, and fails more often on the validation set).
 #
-# Regenerate a shipped model (the seeds: gains 0, residual 1, direct 0, rates 0; wall times in train/RESULTS.md):
+# Regenerate a shipped model (the seeds: gains 5, residual 1, direct 0, rates 0; wall times in train/RESULTS.md):
 #   quadflc train <mode> --seed <seed> --run-dir RUN --no-progress --eval-freq 500000 --eval-episodes 96 --checkpoint-freq 1000000
 #   python -m train.select RUN --out baselines/models/ppo_<mode>.zip
 # train.select scores the run's final and best models on the validation set (seeds 5000000+, apart
 # from every table's) and ships the one with the fewest failures, then the lowest ISE against the
-# paper FLC.  Training is deterministic: the same command gives the same weights.  The result
-# depends on the seed: on the validation set (408 episodes) gains seeds 0 to 2 fail 0 to 2 times
-# (in the combined group); residual seeds 0 to 2 fail 2, 0 and 0 times.
+# paper FLC.  Training is deterministic: the same command on the same library versions
+# (constraints-lock.txt) gives the same weights.  The result depends on the seed: on the validation
+# set (408 episodes) gains seeds 0 to 7 fail 0 to 3 times; residual seeds 0 to 4 fail 0 to 2 times.
 # The learning curves:
 #   python -m train.curves RUN_GAINS RUN_RESIDUAL RUN_DIRECT RUN_RATES --out docs/figures/learning-curves.png
 #
