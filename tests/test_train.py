@@ -223,7 +223,7 @@ def test_the_lock_pins_every_dependency_and_the_cpu_torch():
     assert pins["torch"] == cpu["torch"]
 
 
-#: shipped models trained before models recorded their library versions (docs/training.md lists them)
+#: shipped models whose metadata records no library versions (docs/training.md names them)
 UNRECORDED_VERSIONS = {"direct", "rates"}
 
 
