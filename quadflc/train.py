@@ -36,7 +36,8 @@ def train_command(mode: str | None, timesteps: int | None, num_envs: int | None,
                   resume_dir: Path | None, eval_freq: int, eval_episodes: int, checkpoint_freq: int, keep_checkpoints: int,
                   env_kwargs: str, hyperparams_file: Path | None, no_progress: bool) -> None:
     """Train SB3 PPO in MODE: 'gains' (PPO schedules the FLC's output gains), 'residual' (PPO
-    corrects the FLC's outputs) or 'direct' (PPO outputs U1..U4).
+    corrects the FLC's outputs), 'direct' (PPO outputs U1..U4) or 'rates' (PPO commands the
+    collective thrust and the attitude rates).
 
     The config, the hyperparameters and --env-kwargs are checked before the run directory is
     created.  It gets the config, hyperparameters, seed, versions and this command line,
