@@ -53,7 +53,7 @@
 # from every table's) and ships the one with the fewest failures, then the lowest ISE against the
 # paper FLC.  Training is deterministic: the same command on the same library versions
 # (constraints-lock.txt) gives the same weights.  The result depends on the seed: on the validation
-# set (408 episodes) gains seeds 0 to 7 fail 0 to 3 times; residual seeds 0 to 4 fail 0 to 2 times.
+# set (408 episodes) gains seeds 0 to 7 fail 0 to 3 times; residual seeds 0 to 8 fail 0 to 2 times.
 # The learning curves:
 #   python -m train.curves RUN_GAINS RUN_RESIDUAL RUN_DIRECT RUN_RATES --out docs/figures/learning-curves.png
 #
