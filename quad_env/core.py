@@ -883,16 +883,18 @@ def _ref_axis(n, coefs, i, a, t):
 
 @jit
 def extend_row(i, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, ahead, last_action,
-               integral, err_int, high, obs):
+               integral, heading_integral, err_int, high, obs):
     """The appended observation entries of env i (quad_env.envs.config.ObservationFeatures), from
     column OBS_SIZE on, clipped to +-``high`` (one bound per appended entry): after the step
     kernel or a reset has written the paper's entries of ``obs``, from the state ``x`` (N, 16),
     the env-step index ``step`` (the observation's time is ``step n_sub dt``), the trajectory
     coefficients and the previous actions.  The lookahead references of an env flying a user
     trajectory (``custom[i]``) are read from ``ahead[i]`` (one reference position per lookahead
-    time, filled by the caller); the others are evaluated from the coefficients.  ``integral``: ``err_int[i]`` (N, 3), the
-    integral of the world-frame position error, is zeroed at step 0 and otherwise advanced by
-    one env step (rectangle rule, clipped to its bound), so call this once per env step."""
+    time, filled by the caller); the others are evaluated from the coefficients.  With
+    ``integral`` or ``heading_integral``, ``err_int[i]`` (N, 3), the integral of the world-frame
+    position error, is zeroed at step 0 and otherwise advanced by one env step (rectangle rule,
+    clipped to its bound), so call this once per env step; ``integral`` appends it as it is,
+    ``heading_integral`` rotated into the heading frame."""
     c = OBS_SIZE
     sp, cp = sincos(x[i, 4])
     if heading:
@@ -935,20 +937,29 @@ def extend_row(i, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotat
         for k in range(prev_action.shape[1]):
             obs[i, c + k] = prev_action[i, k]
         c += prev_action.shape[1]
-    if integral:
+    if integral or heading_integral:
+        bound = high[high.shape[0] - 1]  # (the integral's entries come last)
         for a in range(3):
             v = 0.0 if step[i] == 0 else err_int[i, a] + obs[i, a] * n_sub * dt
-            err_int[i, a] = _clip(v, high[c + a - OBS_SIZE])
+            err_int[i, a] = _clip(v, bound)
+    if integral:
+        for a in range(3):
             obs[i, c + a] = err_int[i, a]
+        c += 3
+    if heading_integral:
+        hx, hy = _heading(cp, sp, err_int[i, 0], err_int[i, 1])
+        obs[i, c] = _clip(hx, high[c - OBS_SIZE])
+        obs[i, c + 1] = _clip(hy, high[c + 1 - OBS_SIZE])
+        obs[i, c + 2] = err_int[i, 2]
 
 
 @parallel_jit
 def extend_observation(idx, x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, ahead,
-                       last_action, integral, err_int, high, obs):
+                       last_action, integral, heading_integral, err_int, high, obs):
     """extend_row of the envs ``idx``, on numba's threads."""
     for k in nb.prange(idx.shape[0]):
         extend_row(idx[k], x, step, n_sub, dt, coefs, custom, prev_action, heading, rotation, lookahead, ahead, last_action,
-                   integral, err_int, high, obs)
+                   integral, heading_integral, err_int, high, obs)
 
 
 env_step_serial = _serial_twin(env_step_kernel, "env_step_serial")

@@ -67,7 +67,8 @@ def test_every_appended_entry_follows_its_definition(seed):
     from quad_env.scenarios import TaskDistribution
 
     task = replace(TaskDistribution(), yaw_offset=math.pi)
-    env = QuadFLCEnv(scenario=task, control="rates", decimation=3, observation="extended")
+    features = replace(OBSERVATIONS["extended"], heading_integral=True)
+    env = QuadFLCEnv(scenario=task, control="rates", decimation=3, observation=features)
     obs, _ = env.reset(seed=seed)
     np.testing.assert_array_equal(obs[47:], 0.0)  # no previous action and no error integral after a reset
     integral = np.zeros(3)
@@ -90,6 +91,7 @@ def test_every_appended_entry_follows_its_definition(seed):
         np.testing.assert_allclose(obs[47:51], np.clip(action, -1, 1).astype(np.float32), atol=0)
         integral = np.clip(integral + obs[0:3] * env.config.dt_env, -10.0, 10.0)
         np.testing.assert_allclose(obs[51:54], integral, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(obs[54:57], to_heading(integral, psi), rtol=1e-12, atol=1e-12)
         if terminated or truncated:
             break
 
@@ -152,6 +154,7 @@ def test_vector_env_matches_single_envs_in_lockstep_across_autoresets():
     ({"lookahead": 0.5}, "observation.lookahead"),
     ({"heading_frame": "yes"}, "observation.heading_frame"),
     ({"error_integral": 1}, "observation.error_integral"),
+    ({"heading_integral": "on"}, "observation.heading_integral"),
 ])
 def test_bad_observation_is_refused_naming_it(value, match):
     with pytest.raises((ValueError, TypeError), match=match):
@@ -262,3 +265,25 @@ def test_error_integral_is_clipped_and_restarts_at_each_reset():
     assert obs[25] > 0.5  # the climb to 3 m: a positive z-error integral
     obs, _ = env.reset(seed=0)
     assert not obs[23:].any()
+
+
+def test_heading_integral_alone_advances_the_integral_and_rotates_it():
+    # without error_integral the world-frame integral is still advanced, and only its rotation
+    # into the heading frame is appended; yaw anywhere so the rotation is exercised
+    from dataclasses import replace
+
+    from quad_env.scenarios import TaskDistribution
+
+    task = replace(TaskDistribution(), yaw_offset=math.pi)
+    env = QuadFLCEnv(scenario=task, control="rates", observation=ObservationFeatures(heading_integral=True))
+    assert env.config.observation.labels(4) == ("int e_x dt heading", "int e_y dt heading", "int (z_d - z) dt")
+    obs, _ = env.reset(seed=3)
+    assert obs.shape == (26,) and not obs[23:].any()
+    integral = np.zeros(3)
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        obs, _, terminated, truncated, _ = env.step(rng.uniform(-0.3, 0.3, 4).astype(np.float32))
+        integral = np.clip(integral + obs[0:3] * env.config.dt_env, -10.0, 10.0)
+        np.testing.assert_allclose(obs[23:26], to_heading(integral, env.state[4]), rtol=1e-12, atol=1e-12)
+        assert not (terminated or truncated)
+    assert abs(env.state[4]) > 0.1 and np.abs(integral[:2]).max() > 1e-3  # (a rotation that matters)

@@ -101,8 +101,9 @@ class EnvBatch:
         features = config.observation
         self.extended = config.observation_size > OBS_SIZE
         self._extension = (features.heading_frame, features.rotation_matrix, np.array(features.lookahead, dtype=np.float64),
-                           features.last_action, features.error_integral, features.high(config.action_size))
-        self.err_int = np.zeros((n, 3))  # the integral of the position error (ObservationFeatures.error_integral)
+                           features.last_action, features.error_integral, features.heading_integral,
+                           features.high(config.action_size))
+        self.err_int = np.zeros((n, 3))  # the world-frame position-error integral (ObservationFeatures.error_integral)
         self._ahead = np.zeros((n, len(features.lookahead), 3))  # user trajectories' lookahead references
         self._all = np.arange(n, dtype=np.int64)
         self.gains = np.ascontiguousarray(config.base_gains[None])  # (1, 6, 3): one gain set for all envs
@@ -208,13 +209,13 @@ class EnvBatch:
         compiled core (quad_env.core.extend_row); the lookahead references of envs flying a user
         trajectory are evaluated here first."""
         cfg = self.cfg
-        heading, rotation, lookahead, last_action, integral, high = self._extension
+        heading, rotation, lookahead, last_action, integral, heading_integral, high = self._extension
         if len(lookahead) and self._custom_idx:
             for i in set(self._custom_idx).intersection(np.asarray(idx).tolist()):
                 self._ahead[i] = reference_table(self.custom[i], self.step_idx[i] * cfg.decimation * cfg.dt + lookahead)[:, :3]
         kernel = extend_observation if len(idx) >= PARALLEL_MIN else extend_observation_serial
         kernel(idx, self.x, self.step_idx, cfg.decimation, cfg.dt, self.coefs, self.is_custom, self.prev_action, heading, rotation,
-               lookahead, self._ahead, last_action, integral, self.err_int, high, self.obs)
+               lookahead, self._ahead, last_action, integral, heading_integral, self.err_int, high, self.obs)
 
     # step --------------------------------------------------------------------------------------
     def _fill_custom_refs(self) -> None:

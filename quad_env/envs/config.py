@@ -87,10 +87,13 @@ class ObservationFeatures:
     * ``error_integral``: the integral of the world-frame position error (entries 0-2) since the
       reset, advanced once per env step by ``e dt_env`` and clipped to +-10 m s (3 entries): what
       an integral controller would see, so that a policy can remove a steady error (a mass or a
-      wind it is not told of).
+      wind it is not told of);
+    * ``heading_integral``: the same integral rotated into the heading frame, ``R_z(psi)^T int e``
+      (3 entries, m s, clipped to +-10 m s): where the accumulated error lies for a vehicle whose
+      yaw drifts.
 
-    ``ObservationFeatures()`` is the paper's observation; ``OBSERVATIONS["extended"]`` has them
-    all (lookahead 0.25, 0.5 and 1 s).  The FLC and PID policies read entries 0-15 only, so they
+    ``ObservationFeatures()`` is the paper's observation; ``OBSERVATIONS["extended"]`` has all
+    but ``heading_integral`` (lookahead 0.25, 0.5 and 1 s).  The FLC and PID policies read entries 0-15 only, so they
     fly from either."""
 
     heading_frame: bool = False
@@ -98,9 +101,10 @@ class ObservationFeatures:
     lookahead: tuple[float, ...] = ()
     last_action: bool = False
     error_integral: bool = False
+    heading_integral: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("heading_frame", "rotation_matrix", "last_action", "error_integral"):
+        for name in ("heading_frame", "rotation_matrix", "last_action", "error_integral", "heading_integral"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise TypeError(f"observation.{name} must be True or False, got {show(getattr(self, name))}")
             object.__setattr__(self, name, bool(getattr(self, name)))
@@ -116,7 +120,7 @@ class ObservationFeatures:
     def size(self, action_size: int) -> int:
         """How many entries are appended for an env of ``action_size`` actions."""
         return (6 * self.heading_frame + 9 * self.rotation_matrix + 3 * len(self.lookahead) + action_size * self.last_action
-                + 3 * self.error_integral)
+                + 3 * self.error_integral + 3 * self.heading_integral)
 
     def labels(self, action_size: int) -> tuple[str, ...]:
         out: list[str] = []
@@ -130,17 +134,21 @@ class ObservationFeatures:
             out += [f"a_{k} (previous)" for k in range(action_size)]
         if self.error_integral:
             out += ["int (x_d - x) dt", "int (y_d - y) dt", "int (z_d - z) dt"]
+        if self.heading_integral:
+            out += ["int e_x dt heading", "int e_y dt heading", "int (z_d - z) dt"]
         return tuple(out)
 
     def high(self, action_size: int) -> np.ndarray:
         """The bound of each appended entry (observations are clipped to +-bound)."""
         return np.array([100.0] * 6 * self.heading_frame + [1.0] * 9 * self.rotation_matrix + [100.0] * 3 * len(self.lookahead)
-                        + [1.0] * action_size * self.last_action + [INTEGRAL_BOUND] * 3 * self.error_integral)
+                        + [1.0] * action_size * self.last_action
+                        + [INTEGRAL_BOUND] * 3 * (self.error_integral + self.heading_integral))
 
     def to_dict(self) -> dict:
         """The JSON form (a model's metadata records it; ``observation=`` takes it back)."""
         return {"heading_frame": self.heading_frame, "rotation_matrix": self.rotation_matrix,
-                "lookahead": list(self.lookahead), "last_action": self.last_action, "error_integral": self.error_integral}
+                "lookahead": list(self.lookahead), "last_action": self.last_action, "error_integral": self.error_integral,
+                "heading_integral": self.heading_integral}
 
 
 #: the named observations of the ``observation`` kwarg

@@ -84,7 +84,9 @@ class QuadFLCEnv(gym.Env):
     | 47- | the previous action (6 entries in ``"gains"``/``"residual"``, 4 in ``"direct"``/``"rates"``) | - | 1 |
     | last 3 | integral of the position error (0-2) since the reset, e dt_env per env step | m s | 10 |
 
-    (56 entries in ``"gains"`` and ``"residual"``, 54 in ``"direct"`` and ``"rates"``.)
+    (56 entries in ``"gains"`` and ``"residual"``, 54 in ``"direct"`` and ``"rates"``.)  With
+    ``heading_integral`` (not in ``"extended"``), 3 more follow: that integral rotated into the
+    heading frame, R_z(psi)^T int e (m s, bound 10).
 
     ## Rewards
 
