@@ -224,7 +224,7 @@ def test_the_lock_pins_every_dependency_and_the_cpu_torch():
 
 
 #: shipped models whose metadata records no library versions (docs/training.md names them)
-UNRECORDED_VERSIONS = {"direct", "rates"}
+UNRECORDED_VERSIONS = {"rates"}
 
 
 @pytest.mark.parametrize("mode", ["gains", "residual", "direct", "rates"])

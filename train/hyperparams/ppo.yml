@@ -43,17 +43,22 @@
 # on the FLC.  256 envs and batches of 4096 over 6M steps, as for gains: on the validation set seeds
 # 0, 1, 2 fail 2, 0, 0 of 408 episodes (0.39x, 0.25x, 0.26x the FLC over the groups), against 1-3
 # failures and 0.36x at best for seeds 0-6 with 64 envs over 2.5M steps.
-# direct: U1..U4 every 20 ms, with the rates section's settings (below) and a tilt weight of 2 (at
-# 0.5 it flies at a mean maximum tilt of about 45 deg, and fails more often on the validation set).
+# direct: U1..U4 every 20 ms, with the rates section's settings (below), a tilt weight of 2 (at 0.5
+# it flies at a mean maximum tilt of about 45 deg, and fails more often on the validation set) and
+# the error integral in the heading frame too (heading_integral): on the validation set seeds 0, 1,
+# 2 fail 4, 4, 5 of 408 episodes (0.78x, 0.68x, 1.9x the FLC over the groups), against 7 (1.85x)
+# for seed 0 without it.  A position_abs weight of 1 or a yaw weight of 1 made the held-out score
+# worse (seed 0; the yaw weight does not stop the policy spinning about its vertical axis).
 #
-# Regenerate a shipped model (the seeds: gains 5, residual 1, direct 0, rates 0; wall times in train/RESULTS.md):
+# Regenerate a shipped model (the seeds: gains 5, residual 1, direct 1, rates 0; wall times in train/RESULTS.md):
 #   quadflc train <mode> --seed <seed> --run-dir RUN --no-progress --eval-freq 500000 --eval-episodes 96 --checkpoint-freq 1000000
 #   python -m train.select RUN --out baselines/models/ppo_<mode>.zip
 # train.select scores the run's final and best models on the validation set (seeds 5000000+, apart
 # from every table's) and ships the one with the fewest failures, then the lowest ISE against the
 # paper FLC.  Training is deterministic: the same command on the same library versions
 # (constraints-lock.txt) gives the same weights.  The result depends on the seed: on the validation
-# set (408 episodes) gains seeds 0 to 7 fail 0 to 3 times; residual seeds 0 to 8 fail 0 to 2 times.
+# set (408 episodes) gains seeds 0 to 7 fail 0 to 3 times; residual seeds 0 to 8 fail 0 to 2 times;
+# direct seeds 0 to 2 fail 4 to 5 times.
 # The learning curves:
 #   python -m train.curves RUN_GAINS RUN_RESIDUAL RUN_DIRECT RUN_RATES --out docs/figures/learning-curves.png
 #
@@ -136,7 +141,8 @@ direct:
   num_envs: 64
   env:
     decimation: 2
-    observation: extended
+    observation: {heading_frame: true, rotation_matrix: true, lookahead: [0.25, 0.5, 1.0], last_action: true,
+                  error_integral: true, heading_integral: true}
     param_randomization: {mass_scale: [0.6, 1.5], inertia_scale: [0.8, 2.0], drag_scale: [0.5, 5.0]}
     reward_weights: {termination: 10.0, tilt: 2.0, spin: 0.02}
     scenario:
@@ -176,7 +182,10 @@ direct:
 # and a crash at 10x the termination penalty.  The learning rate 1.5e-4 (5 epochs) keeps the
 # held-out score improving to the end of the 16M steps; at 3e-4 and 10 epochs it peaks near 3.5M
 # and degrades.  The policy lets the heading drift (its yaw ISE is about 100x the FLC's): with the
-# yaw weight at 0.3 or 1 instead of 0.1 its position error doubles and the yaw stays poor.
+# yaw weight at 0.3 or 1 instead of 0.1 its position error doubles and the yaw stays poor.  On the
+# locked versions (constraints-lock.txt) seeds 0 to 3 fail 5 of the 408 validation episodes each;
+# with direct's observation (heading_integral too) seeds 0, 1 fail 4 and 1 (0.74x, 0.59x), and with
+# a position_abs weight of 1 besides, seed 0 turns about its vertical axis at about 1.7 rad/s.
 rates:
   total_timesteps: 16000000
   num_envs: 64
