@@ -93,8 +93,8 @@ class ObservationFeatures:
       yaw drifts.
 
     ``ObservationFeatures()`` is the paper's observation; ``OBSERVATIONS["extended"]`` has all
-    but ``heading_integral`` (lookahead 0.25, 0.5 and 1 s).  The FLC and PID policies read entries 0-15 only, so they
-    fly from either."""
+    but ``heading_integral`` (lookahead 0.25, 0.5 and 1 s).  The FLC and PID policies read
+    entries 0-15 only, so they fly from either."""
 
     heading_frame: bool = False
     rotation_matrix: bool = False
