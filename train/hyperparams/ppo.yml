@@ -184,9 +184,9 @@ direct:
 # and degrades.  The policy lets the heading drift (its yaw ISE is about 100x the FLC's): with the
 # yaw weight at 0.3 or 1 instead of 0.1 its position error doubles and the yaw stays poor.  On the
 # locked versions (constraints-lock.txt) seeds 0 to 3 fail 5 of the 408 validation episodes each;
-# with direct's observation (heading_integral too) seeds 0 to 3 fail 4, 1, 2 and 4 (0.74x, 0.59x,
-# 0.41x, 0.79x), and with a position_abs weight of 1 besides, seed 0 turns about its vertical axis
-# at about 1.7 rad/s.
+# with direct's observation (heading_integral too) seeds 0 to 5 fail 4, 1, 2, 4, 2 and 3 (0.74x,
+# 0.59x, 0.41x, 0.79x, 1.07x, 1.0x), and with a position_abs weight of 1 besides, seed 0 turns
+# about its vertical axis at about 1.7 rad/s.
 rates:
   total_timesteps: 16000000
   num_envs: 64
