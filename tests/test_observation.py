@@ -276,7 +276,9 @@ def test_heading_integral_alone_advances_the_integral_and_rotates_it():
 
     task = replace(TaskDistribution(), yaw_offset=math.pi)
     env = QuadFLCEnv(scenario=task, control="rates", observation=ObservationFeatures(heading_integral=True))
-    assert env.config.observation.labels(4) == ("int e_x dt heading", "int e_y dt heading", "int (z_d - z) dt")
+    assert env.config.observation.labels(4) == ("int e_x dt heading", "int e_y dt heading", "int e_z dt")
+    both = replace(OBSERVATIONS["extended"], heading_integral=True).labels(4)
+    assert len(set(OBS_LABELS + both)) == len(OBS_LABELS) + len(both)  # (every entry named once)
     obs, _ = env.reset(seed=3)
     assert obs.shape == (26,) and not obs[23:].any()
     integral = np.zeros(3)

@@ -135,7 +135,7 @@ class ObservationFeatures:
         if self.error_integral:
             out += ["int (x_d - x) dt", "int (y_d - y) dt", "int (z_d - z) dt"]
         if self.heading_integral:
-            out += ["int e_x dt heading", "int e_y dt heading", "int (z_d - z) dt"]
+            out += ["int e_x dt heading", "int e_y dt heading", "int e_z dt"]
         return tuple(out)
 
     def high(self, action_size: int) -> np.ndarray:
