@@ -223,16 +223,9 @@ def test_the_lock_pins_every_dependency_and_the_cpu_torch():
     assert pins["torch"] == cpu["torch"]
 
 
-#: shipped models whose metadata records no library versions (docs/training.md names them)
-UNRECORDED_VERSIONS = {"rates"}
-
-
 @pytest.mark.parametrize("mode", ["gains", "residual", "direct", "rates"])
 def test_each_shipped_model_was_trained_on_the_locked_versions(mode):
     meta = json.loads(shipped_model(mode).with_suffix(".json").read_text())
-    if mode in UNRECORDED_VERSIONS:
-        assert "versions" not in meta, "a retrained shipped model: take it off UNRECORDED_VERSIONS and docs/training.md's list"
-        return
     pins = lock_pins()
     for package in models_mod.VERSIONED_PACKAGES:
         trained = meta["versions"][package].split("+")[0]  # (torch's local build tag, e.g. +cpu)

@@ -50,15 +50,15 @@
 # for seed 0 without it.  A position_abs weight of 1 or a yaw weight of 1 made the held-out score
 # worse (seed 0; the yaw weight does not stop the policy spinning about its vertical axis).
 #
-# Regenerate a shipped model (the seeds: gains 5, residual 1, direct 1, rates 0; wall times in train/RESULTS.md):
+# Regenerate a shipped model (the seeds: gains 5, residual 1, direct 1, rates 1; wall times in train/RESULTS.md):
 #   quadflc train <mode> --seed <seed> --run-dir RUN --no-progress --eval-freq 500000 --eval-episodes 96 --checkpoint-freq 1000000
 #   python -m train.select RUN --out baselines/models/ppo_<mode>.zip
 # train.select scores the run's final and best models on the validation set (seeds 5000000+, apart
 # from every table's) and ships the one with the fewest failures, then the lowest ISE against the
 # paper FLC.  Training is deterministic: the same command on the same library versions
 # (constraints-lock.txt) gives the same weights.  The result depends on the seed: on the validation
-# set (408 episodes) gains seeds 0 to 7 fail 0 to 3 times; residual seeds 0 to 8 fail 0 to 2 times;
-# direct seeds 0 to 2 fail 4 to 5 times.
+# set (408 episodes) gains seeds 0 to 7 fail 0 to 3 times; residual seeds 0 to 12 fail 0 to 2
+# times; direct seeds 0 to 2 fail 4 to 5 times; rates seeds 0 to 8 fail 1 to 4 times.
 # The learning curves:
 #   python -m train.curves RUN_GAINS RUN_RESIDUAL RUN_DIRECT RUN_RATES --out docs/figures/learning-curves.png
 #
@@ -174,25 +174,28 @@ direct:
     policy_kwargs: {net_arch: [128, 128], activation_fn: tanh, log_std_init: -1.0}
 
 # rates: PPO commands the collective thrust and the attitude rates (the env's "rates" mode: an inner
-# rate loop in the core holds them every dt) every 20 ms, from the extended observation (heading-
-# frame errors, rotation matrix, reference lookahead, last action, position-error integral: without
-# the integral a policy keeps a steady error on a vehicle heavier or lighter than it is told), on a
-# training distribution as wide as gains' (initial offsets up to 2 m, any yaw, trajectories up to
-# 2 rad/s, gusts up to 3 m/s^2, mass x0.6-1.5), with tilt and spin shaping terms (reward_weights)
-# and a crash at 10x the termination penalty.  The learning rate 1.5e-4 (5 epochs) keeps the
-# held-out score improving to the end of the 16M steps; at 3e-4 and 10 epochs it peaks near 3.5M
-# and degrades.  The policy lets the heading drift (its yaw ISE is about 100x the FLC's): with the
-# yaw weight at 0.3 or 1 instead of 0.1 its position error doubles and the yaw stays poor.  On the
-# locked versions (constraints-lock.txt) seeds 0 to 3 fail 5 of the 408 validation episodes each;
-# with direct's observation (heading_integral too) seeds 0 to 5 fail 4, 1, 2, 4, 2 and 3 (0.74x,
-# 0.59x, 0.41x, 0.79x, 1.07x, 1.0x), and with a position_abs weight of 1 besides, seed 0 turns
-# about its vertical axis at about 1.7 rad/s.
+# rate loop in the core holds them every dt) every 20 ms, from direct's observation (heading-frame
+# errors, rotation matrix, reference lookahead, last action, the position-error integral, and that
+# integral in the heading frame: without the integral a policy keeps a steady error on a vehicle
+# heavier or lighter than it is told), on a training distribution nearly as wide as gains' (offsets
+# up to 2 m, any yaw, trajectories up to 2 rad/s, gusts up to 3 m/s^2, mass x0.6-1.5), with tilt
+# and spin shaping terms (reward_weights) and a crash at 10x the termination penalty.  The learning
+# rate 1.5e-4 (5 epochs) keeps the held-out score improving to the end of the 16M steps; at 3e-4
+# and 10 epochs it peaks near 3.5M and degrades.  The policy lets the heading drift (its yaw ISE is
+# about 350x the FLC's): with the yaw weight at 0.3 or 1 instead of 0.1 its position error doubles
+# and the yaw stays poor.  On the validation set seeds 0 to 8 fail 4, 1, 2, 4, 2, 3, 4, 3 and 4
+# of 408 episodes (0.74x, 0.59x, 0.41x, 0.79x, 1.07x, 1.0x, 1.56x, 0.65x, 0.84x the FLC over the
+# groups); without the heading-frame integral seeds 0 to 3 fail 5 each; with 256 envs (n_steps 64)
+# seeds 0 and 1 fail 1 and 4 (0.69x, 0.77x); on gains' wider scenario and vehicle randomisation 3
+# and 1 (0.69x, 1.31x); with a position_abs weight of 1 seed 0 turns about its vertical axis at
+# about 1.7 rad/s.
 rates:
   total_timesteps: 16000000
   num_envs: 64
   env:
     decimation: 2
-    observation: extended
+    observation: {heading_frame: true, rotation_matrix: true, lookahead: [0.25, 0.5, 1.0], last_action: true,
+                  error_integral: true, heading_integral: true}
     param_randomization: {mass_scale: [0.6, 1.5], inertia_scale: [0.8, 2.0], drag_scale: [0.5, 5.0]}
     reward_weights: {termination: 10.0, tilt: 0.5, spin: 0.02}
     scenario:
