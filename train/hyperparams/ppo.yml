@@ -43,12 +43,13 @@
 # on the FLC.  256 envs and batches of 4096 over 6M steps, as for gains: on the validation set seeds
 # 0, 1, 2 fail 2, 0, 0 of 408 episodes (0.39x, 0.25x, 0.26x the FLC over the groups), against 1-3
 # failures and 0.36x at best for seeds 0-6 with 64 envs over 2.5M steps.
-# direct: U1..U4 every 20 ms, with the rates section's settings (below), a tilt weight of 2 (at 0.5
-# it flies at a mean maximum tilt of about 45 deg, and fails more often on the validation set) and
-# the error integral in the heading frame too (heading_integral): on the validation set seeds 0, 1,
-# 2 fail 4, 4, 5 of 408 episodes (0.78x, 0.68x, 1.9x the FLC over the groups), against 7 (1.85x)
-# for seed 0 without it.  A position_abs weight of 1 or a yaw weight of 1 made the held-out score
-# worse (seed 0; the yaw weight does not stop the policy spinning about its vertical axis).
+# direct: U1..U4 every 20 ms, with the rates section's settings (below; its observation includes
+# the error integral in the heading frame, heading_integral) and a tilt weight of 2 (at 0.5 it flies
+# at a mean maximum tilt of about 45 deg, and fails more often on the validation set): with
+# heading_integral, on the validation set seeds 0, 1, 2 fail 4, 4, 5 of 408 episodes (0.78x, 0.68x,
+# 1.9x the FLC over the groups), against 7 (1.85x) for seed 0 without it.  A position_abs weight of
+# 1 or a yaw weight of 1 made the held-out score worse (seed 0; the yaw weight does not stop the
+# policy spinning about its vertical axis).
 #
 # Regenerate a shipped model (the seeds: gains 5, residual 1, direct 1, rates 1; wall times in train/RESULTS.md):
 #   quadflc train <mode> --seed <seed> --run-dir RUN --no-progress --eval-freq 500000 --eval-episodes 96 --checkpoint-freq 1000000
