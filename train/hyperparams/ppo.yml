@@ -42,7 +42,12 @@
 # crash at 5x the termination penalty; at decimation 2 on the default task 1M steps do not improve
 # on the FLC.  256 envs and batches of 4096 over 6M steps, as for gains: on the validation set seeds
 # 0, 1, 2 fail 2, 0, 0 of 408 episodes (0.39x, 0.25x, 0.26x the FLC over the groups), against 1-3
-# failures and 0.36x at best for seeds 0-6 with 64 envs over 2.5M steps.
+# failures and 0.36x at best for seeds 0-6 with 64 envs over 2.5M steps.  Its seeds are scored on
+# 1632 validation episodes (train.select --episodes 96), where seeds 1, 2, 5 and 11 fail none and
+# the others 1 to 5 (mostly in combined).  On those 1632, seeds 0, 1, 2 with the learning rate
+# falling linearly to 0 fail 1, 5, 4; with that and a crash at 10x, 4, 1, 3; with faster
+# trajectories drawn more often (ellipse periods 4.5-20 s, figure-eights 3.5-15 s), seeds 0-3
+# fail 1, 1, 2, 2.
 # direct: U1..U4 every 20 ms, with the rates section's settings (below; its observation includes
 # the error integral in the heading frame, heading_integral) and a tilt weight of 2 (at 0.5 it flies
 # at a mean maximum tilt of about 45 deg, and fails more often on the validation set): with
@@ -51,15 +56,16 @@
 # 1 or a yaw weight of 1 made the held-out score worse (seed 0; the yaw weight does not stop the
 # policy spinning about its vertical axis).
 #
-# Regenerate a shipped model (the seeds: gains 5, residual 1, direct 1, rates 1; wall times in train/RESULTS.md):
+# Regenerate a shipped model (the seeds: gains 5, residual 2, direct 1, rates 1; wall times in train/RESULTS.md):
 #   quadflc train <mode> --seed <seed> --run-dir RUN --no-progress --eval-freq 500000 --eval-episodes 96 --checkpoint-freq 1000000
-#   python -m train.select RUN --out baselines/models/ppo_<mode>.zip
+#   python -m train.select RUN --out baselines/models/ppo_<mode>.zip      (residual: --episodes 96 too)
 # train.select scores the run's final and best models on the validation set (seeds 5000000+, apart
 # from every table's) and ships the one with the fewest failures, then the lowest ISE against the
 # paper FLC.  Training is deterministic: the same command on the same library versions
 # (constraints-lock.txt) gives the same weights.  The result depends on the seed: on the validation
 # set (408 episodes) gains seeds 0 to 7 fail 0 to 3 times; residual seeds 0 to 12 fail 0 to 2
-# times; direct seeds 0 to 2 fail 4 to 5 times; rates seeds 0 to 8 fail 1 to 4 times.
+# times (0 to 5 of 1632); direct seeds 0 to 2 fail 4 to 5 times; rates seeds 0 to 8 fail 1 to 4
+# times.
 # The learning curves:
 #   python -m train.curves RUN_GAINS RUN_RESIDUAL RUN_DIRECT RUN_RATES --out docs/figures/learning-curves.png
 #
