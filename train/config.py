@@ -31,7 +31,7 @@ POLICY_KWARGS = ("net_arch", "activation_fn", "log_std_init", "ortho_init", "anc
 #: the policy class of policy_kwargs with anchored_entries (train.policies.AnchoredMlpPolicy)
 ANCHORED_POLICY = "AnchoredMlpPolicy"
 #: the keys of a mode's section of the hyperparameter file
-HYPERPARAM_KEYS = ("total_timesteps", "num_envs", "env", "ppo", "normalize", "wrappers")
+HYPERPARAM_KEYS = ("protocol", "total_timesteps", "num_envs", "env", "ppo", "normalize", "wrappers")
 #: the trajectory families a ``scenario`` section may set ranges of, by key
 TRAJECTORY_FAMILIES = {"setpoints": RandomSetpoints, "helices": RandomHelices, "ellipses": RandomEllipses,
                        "figure_eights": RandomFigureEights}
@@ -115,6 +115,7 @@ class TrainConfig:
         """The mode's section of the hyperparameter file with this config's overrides applied,
         checked by :func:`check_hyperparams` (ValueError naming the key, the value and what is allowed)."""
         hp = load_hyperparams(self.mode, self.hyperparams_file)
+        apply_protocol(hp, f"{self.hyperparams_file.name} [{self.mode}]")
         if self.total_timesteps is not None:
             hp["total_timesteps"] = self.total_timesteps
         if self.num_envs is not None:
@@ -142,6 +143,54 @@ def load_hyperparams(mode: str, path: Path = HYPERPARAMS_FILE) -> dict[str, Any]
     hp.setdefault("normalize", None)
     hp.setdefault("wrappers", None)
     return hp
+
+
+def apply_protocol(hp: dict[str, Any], where: str) -> None:
+    """Put the named protocol's training distribution (``protocol: v1``, train/protocol.py) into the
+    hyperparameters: its task, vehicle randomisation and rotor time constant become the ``env``
+    section's defaults and its rotor range a ``wrappers`` entry.  Entries the section sets itself
+    win (and the run is then trained off the protocol, which its recorded distribution shows)."""
+    name = hp.pop("protocol", None)
+    if name is None:
+        return
+    from train.protocol import PROTOCOLS
+
+    if name not in PROTOCOLS:
+        raise ValueError(f"{where}: protocol must be one of {sorted(PROTOCOLS)} or left out, got {name!r}")
+    dist = PROTOCOLS[name]
+    hp["env"] = {**dist.env_section(), **hp["env"]}
+    wrappers = {**dist.wrappers(), **(hp.get("wrappers") or {})}
+    hp["wrappers"] = wrappers or None
+
+
+def training_distribution(mode: str, hp: dict[str, Any]) -> dict[str, Any] | None:
+    """The distribution a run with these hyperparameters trains on, whole and JSON-able
+    (train.protocol.TrainingDistribution.to_dict): the env section's task, vehicle and rotor, the
+    rotor range of the wrappers.  Its ``protocol`` is the published protocol it equals, else
+    ``"custom"``; None when the task is a fixed scenario."""
+    from quad_env.params import QuadParams
+    from train.protocol import PROTOCOLS, TrainingDistribution
+
+    kw = env_kwargs(mode, hp["env"])
+    task = kw.get("scenario", TaskDistribution())
+    if task == "random":
+        task = TaskDistribution()
+    if not isinstance(task, TaskDistribution):
+        return None
+    tau = (hp.get("wrappers") or {}).get("motor_tau")
+    if tau is None:
+        fixed = kw.get("motor_tau", QuadParams.paper().motor_tau)
+        tau = (fixed, fixed)
+    vehicle = kw.get("param_randomization") or ParamRandomization((1.0, 1.0), (1.0, 1.0), (1.0, 1.0))
+    params = kw.get("params", "paper")
+    if not isinstance(params, str):
+        return None
+    dist = TrainingDistribution("custom", task, vehicle, tuple(tau), params)
+    record = dist.to_dict()
+    for name, published in PROTOCOLS.items():
+        if {**record, "protocol": name} == published.to_dict():
+            record["protocol"] = name
+    return record
 
 
 def task_distribution(section: dict[str, Any]) -> TaskDistribution:
@@ -178,6 +227,33 @@ def task_distribution(section: dict[str, Any]) -> TaskDistribution:
         kw["trajectories"] = Mixture(tuple(families), None if weights is None else tuple(weights))
     kw.setdefault("name", "train")
     return TaskDistribution(**kw)
+
+
+def task_section(task: TaskDistribution) -> dict[str, Any]:
+    """The JSON-able form of ``task`` that :func:`task_distribution` reads back (every field and
+    every family range written out, so a record holds the distribution whole).  ValueError for a
+    task that form cannot hold (a user trajectory family, a TaskDistribution subclass)."""
+    if type(task) is not TaskDistribution:
+        raise ValueError(f"task must be a quad_env.TaskDistribution to be recorded, got {type(task).__name__}")
+    keys = {cls: key for key, cls in TRAJECTORY_FAMILIES.items()}
+    traj = task.trajectories
+    families = traj.families if isinstance(traj, Mixture) else (traj,)
+    section: dict[str, Any] = {}
+    for f in families:
+        key = keys.get(type(f))
+        if key is None or key in section:
+            raise ValueError(f"task trajectories must be built-in families, each at most once ({sorted(TRAJECTORY_FAMILIES)}), "
+                             f"got {type(f).__name__}")
+        section[key] = {name: [float(v[0]), float(v[1])] for name, v in vars(f).items()}
+    if isinstance(traj, Mixture) and traj.weights is not None:
+        section["weights"] = [float(w) for w in traj.weights]
+    out: dict[str, Any] = {}
+    for name in inspect.signature(TaskDistribution).parameters:
+        if name != "trajectories":
+            v = getattr(task, name)
+            out[name] = list(v) if isinstance(v, tuple) else v
+    out["trajectories"] = section
+    return out
 
 
 def env_kwargs(mode: str, env_section: dict[str, Any]) -> dict[str, Any]:

@@ -58,7 +58,16 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from quad_env.envs.sb3 import QuadFLCSB3VecEnv
 from quad_env.scenarios import TaskDistribution
-from train.config import ANCHORED_POLICY, TrainConfig, check_hyperparams, env_kwargs, learning_rate, policy_class_name, policy_kwargs
+from train.config import (
+    ANCHORED_POLICY,
+    TrainConfig,
+    check_hyperparams,
+    env_kwargs,
+    learning_rate,
+    policy_class_name,
+    policy_kwargs,
+    training_distribution,
+)
 from train.evaluate import Contender, Episode, episode_set, evaluate, summarize
 from train.features import raw_adapter, wrap_train_env
 from train.models import PPOPolicy, atomic_write_bytes, library_versions, obs_stats, save_model
@@ -120,7 +129,9 @@ class TrainingCallback(BaseCallback):
         self.history: list[dict[str, Any]] = state.get("history", [])
         # training wall time (s) before this call to learn (a resumed run goes on from its checkpoint's)
         self.elapsed_before = float(state.get("elapsed_s", 0.0))
+        self.cpu_before = float(state.get("cpu_s", 0.0))
         self.session_start = time.perf_counter()
+        self.session_cpu_start = time.process_time()
         # the paper FLC on the same episodes: the reference line of eval/ise_position_mean
         flc = Contender("flc-paper", {"control": "gains"}, lambda env: ZeroPolicy())
         self.flc_ise = state.get("flc_ise") or (summarize(evaluate(flc, self.episodes, self.eval_env_kwargs))["ise_position_mean"]
@@ -128,14 +139,26 @@ class TrainingCallback(BaseCallback):
 
     def state(self) -> dict[str, Any]:
         return {"last_checkpoint": self.last_checkpoint, "last_eval": self.last_eval, "best_ise": self.best_ise,
-                "history": list(self.history), "flc_ise": self.flc_ise, "elapsed_s": self.elapsed()}
+                "history": list(self.history), "flc_ise": self.flc_ise, "elapsed_s": self.elapsed(), "cpu_s": self.cpu_elapsed()}
 
     def elapsed(self) -> float:
         """Training wall time so far (s), over all sessions of the run."""
         return self.elapsed_before + time.perf_counter() - self.session_start
 
+    def cpu_elapsed(self) -> float:
+        """Training CPU time so far (s, every thread of the process), over all sessions of the run."""
+        return self.cpu_before + time.process_time() - self.session_cpu_start
+
+    def record(self) -> dict[str, Any]:
+        """What a saved model's metadata records of its run: the seed, the distribution trained on
+        (whole, train.protocol), the training wrappers, and the wall and CPU time so far."""
+        return {"seed": self.config.seed, "training_distribution": training_distribution(self.config.mode, self.hp),
+                "wrappers": self.hp.get("wrappers"), "wall_time_s": round(self.elapsed(), 1),
+                "cpu_time_s": round(self.cpu_elapsed(), 1)}
+
     def _on_training_start(self) -> None:
         self.session_start = time.perf_counter()
+        self.session_cpu_start = time.process_time()
 
     def _on_step(self) -> bool:
         return True
@@ -177,8 +200,7 @@ class TrainingCallback(BaseCallback):
         if score < self.best_ise:
             self.best_ise = score
             save_model(self.model, self.run_dir / "best_model.zip", mode=self.config.mode, env_kwargs=self.hp["env"],
-                       vec_normalize=self.model.get_vec_normalize_env(), seed=self.config.seed, evaluation=row,
-                       wall_time_s=round(self.elapsed(), 1))
+                       vec_normalize=self.model.get_vec_normalize_env(), evaluation=row, **self.record())
         return row
 
 
@@ -487,11 +509,11 @@ def _learn(model: PPO, config: TrainConfig, hp: dict[str, Any], callback: Traini
                         tb_log_name="ppo")
     except KeyboardInterrupt:
         save_model(model, final, mode=config.mode, env_kwargs=hp["env"], vec_normalize=model.get_vec_normalize_env(),
-                   seed=config.seed, interrupted=True)
+                   interrupted=True, **callback.record())
         update_last_session(run_dir, wall_time_s=round(time.perf_counter() - t0, 1), interrupted_at=int(model.num_timesteps))
         raise TrainingInterrupted(final) from None
     evaluation = callback.run_evaluation() if config.eval_episodes and steps > 0 else None
     save_model(model, final, mode=config.mode, env_kwargs=hp["env"], vec_normalize=model.get_vec_normalize_env(),
-               seed=config.seed, evaluation=evaluation, wall_time_s=round(callback.elapsed(), 1))
+               evaluation=evaluation, **callback.record())
     update_last_session(run_dir, wall_time_s=round(time.perf_counter() - t0, 1), finished_at=int(model.num_timesteps))
     return final

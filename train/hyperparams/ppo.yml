@@ -74,26 +74,13 @@
 # controller at its own (train/evaluate.py).
 
 gains:
+  protocol: v1
   total_timesteps: 6000000
   num_envs: 256
   env:
     decimation: 25
-    param_randomization: {mass_scale: [0.55, 1.6], inertia_scale: [0.8, 2.2], drag_scale: [0.5, 5.5]}
     reward_weights: {termination: 10.0}
-    scenario:
-      position_offset: 2.5
-      velocity_offset: 1.1
-      yaw_offset: 3.14159
-      disturbance_probability: 0.75
-      gust_amplitude: 3.2
-      gust_count: [1, 6]
-      pulse_amplitude: [0.5, 3.2]
-      trajectories:
-        setpoints: {}
-        helices: {omega: [0.2, 2.2]}
-        ellipses: {period: [4.5, 60.0]}
-        figure_eights: {period: [3.5, 30.0]}
-  wrappers: {motor_tau: [0.015, 0.09], tilt_penalty: 1.0}
+  wrappers: {tilt_penalty: 1.0}
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.92}
   ppo:
     n_steps: 64
@@ -109,26 +96,12 @@ gains:
     policy_kwargs: {net_arch: [64, 64], activation_fn: tanh, log_std_init: -1.5}
 
 residual:
+  protocol: v1
   total_timesteps: 6000000
   num_envs: 256
   env:
     decimation: 10
-    param_randomization: {mass_scale: [0.55, 1.6], inertia_scale: [0.8, 2.2], drag_scale: [0.5, 5.5]}
     reward_weights: {termination: 5.0}
-    scenario:
-      position_offset: 2.5
-      velocity_offset: 1.1
-      yaw_offset: 3.14159
-      disturbance_probability: 0.75
-      gust_amplitude: 3.2
-      gust_count: [1, 6]
-      pulse_amplitude: [0.5, 3.2]
-      trajectories:
-        setpoints: {}
-        helices: {omega: [0.2, 2.2]}
-        ellipses: {period: [4.5, 60.0]}
-        figure_eights: {period: [3.5, 30.0]}
-  wrappers: {motor_tau: [0.015, 0.09]}
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.96}
   ppo:
     n_steps: 64
@@ -144,28 +117,14 @@ residual:
     policy_kwargs: {net_arch: [64, 64], activation_fn: tanh, log_std_init: -2.0}
 
 direct:
+  protocol: v1
   total_timesteps: 16000000
   num_envs: 64
   env:
     decimation: 2
     observation: {heading_frame: true, rotation_matrix: true, lookahead: [0.25, 0.5, 1.0], last_action: true,
                   error_integral: true, heading_integral: true}
-    param_randomization: {mass_scale: [0.6, 1.5], inertia_scale: [0.8, 2.0], drag_scale: [0.5, 5.0]}
     reward_weights: {termination: 10.0, tilt: 2.0, spin: 0.02}
-    scenario:
-      position_offset: 2.0
-      velocity_offset: 1.0
-      yaw_offset: 3.14159
-      disturbance_probability: 0.75
-      gust_amplitude: 3.0
-      gust_count: [1, 6]
-      pulse_amplitude: [0.5, 3.0]
-      trajectories:
-        setpoints: {}
-        helices: {omega: [0.2, 2.0]}
-        ellipses: {period: [5.0, 60.0]}
-        figure_eights: {period: [4.0, 30.0]}
-  wrappers: {motor_tau: [0.015, 0.09]}
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.99}
   ppo:
     n_steps: 256
@@ -197,28 +156,14 @@ direct:
 # and 1 (0.69x, 1.31x); with a position_abs weight of 1 seed 0 turns about its vertical axis at
 # about 1.7 rad/s.
 rates:
+  protocol: v1
   total_timesteps: 16000000
   num_envs: 64
   env:
     decimation: 2
     observation: {heading_frame: true, rotation_matrix: true, lookahead: [0.25, 0.5, 1.0], last_action: true,
                   error_integral: true, heading_integral: true}
-    param_randomization: {mass_scale: [0.6, 1.5], inertia_scale: [0.8, 2.0], drag_scale: [0.5, 5.0]}
     reward_weights: {termination: 10.0, tilt: 0.5, spin: 0.02}
-    scenario:
-      position_offset: 2.0
-      velocity_offset: 1.0
-      yaw_offset: 3.14159
-      disturbance_probability: 0.75
-      gust_amplitude: 3.0
-      gust_count: [1, 6]
-      pulse_amplitude: [0.5, 3.0]
-      trajectories:
-        setpoints: {}
-        helices: {omega: [0.2, 2.0]}
-        ellipses: {period: [5.0, 60.0]}
-        figure_eights: {period: [4.0, 30.0]}
-  wrappers: {motor_tau: [0.015, 0.09]}
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.99}
   ppo:
     n_steps: 256
