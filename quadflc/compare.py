@@ -2,22 +2,26 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import click
 
-from quadflc.common import OutputDir, console, err_console, writing_to
+from quadflc.common import OutputDir, err_console, writing_to
 
 
-@click.command("compare", short_help="FLCs, PIDs and PPO on the same episodes and the robustness suite; tables, figures.")
+@click.command("compare", short_help="FLCs, PIDs and PPO on the same episodes, in three tiers; tables, figures.")
 @click.option("--out", "out_dir", type=OutputDir(), default="results", show_default=True, metavar="DIR",
               help="Directory of the tables and figures (created if missing).")
 @click.option("--budget", type=click.Choice(["tiny", "small", "full"]), default="full", show_default=True,
-              help="Held-out episodes per random set and per robustness group: tiny 4 and 2, small 32 and 8, full 200 and 50.")
-@click.option("--episodes", type=click.IntRange(1), default=None, help="Episodes per random set (overrides --budget).")
+              help="Episodes of the in-distribution test set and per out-of-distribution group: tiny 8 and 2, "
+                   "small 64 and 8, full 500 and 64.")
+@click.option("--episodes", type=click.IntRange(0), default=None,
+              help="Episodes of the in-distribution test set (overrides --budget; 0 skips it).")
 @click.option("--suite-episodes", type=click.IntRange(0), default=None,
-              help="Episodes per robustness group (overrides --budget; 0 skips the suite).")
+              help="Episodes per out-of-distribution group (overrides --budget; 0 skips the suite).")
 @click.option("--model", "models", multiple=True, metavar="MODE=PATH", callback=lambda ctx, param, value: parse_models(value),
               help="Score this PPO model (a .zip with its metadata JSON beside it, e.g. from python -m train.zoo import) "
                    "as the MODE contender (gains, residual, direct or rates) instead of the shipped one; repeatable, one per mode. "
@@ -29,24 +33,25 @@ from quadflc.common import OutputDir, console, err_console, writing_to
 def compare_command(out_dir: Path, budget: str, episodes: int | None, suite_episodes: int | None, models: dict[str, Path],
                     no_figures: bool, publish: bool) -> None:
     """Score the FLC (paper gains and every shipped gain set), the PIDs and PPO (gains, residual, direct, rates;
-    the models of baselines/models) on the four paper scenarios, two held-out random sets and the
-    robustness suite (train/suite.py), by the failure-charged ISE; write comparison.md,
-    comparison.csv, comparison.json, episodes.csv and figures/ to OUT."""
+    the models of baselines/models) in three tiers: the out-of-distribution suite (train/suite.py), the
+    in-distribution test set (the training distribution, protocol v1, on fresh seeds) and the four
+    paper scenarios, by the failure-charged ISE; write comparison.md, comparison.csv,
+    comparison.json, episodes.csv and figures/ to OUT.  Progress goes to stderr."""
     from train.compare import BUDGETS, publish_results, run_comparison
     from train.models import MODELS_DIR
 
     if publish and (budget != "full" or episodes is not None or suite_episodes is not None or models):
         raise click.UsageError("--publish writes the project's published results: use it with --budget full and no "
                                "--episodes/--suite-episodes/--model")
-    n_random, n_suite = BUDGETS[budget]
-    n_random = episodes or n_random
+    n_in, n_suite = BUDGETS[budget]
+    n_in = n_in if episodes is None else episodes
     n_suite = n_suite if suite_episodes is None else suite_episodes
     t0 = time.perf_counter()
-    with err_console.status(f"scoring on {n_random} episodes per random set, {n_suite} per robustness group..."), \
-            writing_to("--out", out_dir):
-        table, rows = run_comparison(out_dir, n_random, n_suite, models=chosen_models(models, MODELS_DIR),
-                                     figures=not no_figures)
-    console.print(table, markup=False, highlight=False)
+    what = f"scoring on {n_in} in-distribution episodes and {n_suite} per out-of-distribution group"
+    with progress_reporter(what) as progress, writing_to("--out", out_dir):
+        table, rows = run_comparison(out_dir, n_in, n_suite, models=chosen_models(models, MODELS_DIR),
+                                     figures=not no_figures, progress=progress)
+    click.echo(table)  # (not through rich: piped Markdown rows must not be wrapped at the terminal width)
     err_console.print(f"wrote comparison.md, comparison.csv, comparison.json, episodes.csv to {out_dir}/ "
                       f"in {time.perf_counter() - t0:.0f} s", highlight=False)
     if publish:
@@ -86,3 +91,27 @@ def chosen_models(models: dict[str, Path], shipped_dir: Path) -> dict[str, Path]
     from train.config import MODES
 
     return {m: shipped_dir / f"ppo_{m}.zip" for m in MODES} | models
+
+
+@contextlib.contextmanager
+def progress_reporter(what: str, every_s: float = 30.0) -> Iterator[Callable[[int, int, str], None]]:
+    """A ``progress(done, total, label)`` callback: a live status line on a terminal, else a log line
+    on stderr at every 10 % and at least every ``every_s`` seconds."""
+    t0 = last = time.perf_counter()
+    shown = [-1]
+    if err_console.is_terminal:
+        with err_console.status(what + "...") as status:
+            yield lambda done, total, label: status.update(f"{what}: {done}/{total} ({label}), {time.perf_counter() - t0:.0f} s")
+        return
+
+    def log(done: int, total: int, label: str) -> None:
+        nonlocal last
+        decile = 10 * done // max(total, 1)
+        now = time.perf_counter()
+        if decile > shown[0] or now - last >= every_s:
+            shown[0], last = decile, now
+            err_console.print(f"{what}: {done}/{total} ({label}), {now - t0:.0f} s", highlight=False, soft_wrap=True)
+
+    err_console.print(what + "...", highlight=False, soft_wrap=True)
+    yield log
+

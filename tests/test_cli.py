@@ -410,7 +410,8 @@ def test_compare_tiny_budget_writes_the_tables(tmp_path):
         assert contender in table and contender in result.stdout
     with (out / "comparison.csv").open() as fh:
         rows = list(csv.DictReader(fh))
-    assert {r["set"] for r in rows} >= {"paper-step", "random", "random-disturbed", "faster", "slow-rotor", "suite (pooled)"}
+    assert {r["set"] for r in rows} >= {"paper-step", "in-distribution", "faster", "slow-rotor", "upsets",
+                                         "out-of-distribution (pooled)"}
     assert all(math.isfinite(float(r["ise_position_mean"])) for r in rows if r["contender"] == "flc-paper")
 
 

@@ -29,12 +29,23 @@ def tuning_results(space: str, x, n: int = 8):
 
 
 # --- the objective -------------------------------------------------------------------------------
-def test_the_objective_is_minus_the_return_without_the_yaw_and_smoothness_terms():
-    # the FLC acts through the zero action, so the smoothness term is zero and only the yaw term is left out
+def test_the_objective_is_minus_the_return_at_the_default_reward_weights():
+    # the FLC acts through the zero action, so the smoothness term is zero: the position, yaw and effort terms
     weights = RewardWeights()
     for x in (np.zeros(6), np.array([0.0, 0.0, 0.0, 0.0, np.log(10.0), np.log(10.0)])):
         for r in tuning_results("flc", x, 4):
-            assert objective([r]) == pytest.approx(-r.episode_return - weights.yaw * r.metrics["ise_psi"], rel=1e-12, abs=1e-12)
+            assert objective([r]) == -r.episode_return
+            flown = r.metrics["ise_position"] + weights.yaw * r.metrics["ise_psi"] + weights.effort * r.metrics["effort"]
+            if not r.failed:
+                assert objective([r]) == pytest.approx(flown, rel=1e-9)
+
+
+def test_tuning_draws_the_protocols_training_distribution():
+    from train.protocol import TRAINING
+
+    episodes = TuneConfig(budget=TINY).episodes()
+    assert [ep.seed for ep in episodes] == [cmaes.TUNING_SEED + k for k in range(4)]
+    assert all(ep.task == TRAINING.task and ep.param_randomization == TRAINING.vehicle for ep in episodes)
 
 
 def test_the_objective_charges_failure():
@@ -61,7 +72,7 @@ def test_a_tiny_run_improves_on_its_start_on_its_own_episodes(tmp_path):
 
 
 def records_without_wall_time(records):
-    return [{k: v for k, v in r.items() if k != "wall_s"} for r in records]
+    return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in records]
 
 
 def test_an_interrupted_and_resumed_run_replays_bit_identically(tmp_path, monkeypatch):
@@ -177,8 +188,10 @@ def test_the_shipped_sets_load_with_their_provenance():
     np.testing.assert_array_equal(PIDPolicy(env, gains="cmaes").spec.gains, pid.cascade_spec(QuadParams.paper()).gains)
     for path in (GAIN_SET_DIR / "cmaes.json", PID_GAIN_SET_DIR / "cmaes.json"):
         prov = json.loads(path.read_text())
-        for key in ("command", "seed", "budget", "objective", "wall_time_s", "quadflc_version", "heldout"):
+        for key in ("command", "seed", "budget", "objective", "wall_time_s", "cpu_time_s", "env_steps", "quadflc_version",
+                    "heldout", "training_distribution"):
             assert key in prov, (path.name, key)
+        assert prov["training_distribution"]["protocol"] == "v1"
         assert prov["objective"]["tuned"] < prov["objective"]["start"]
 
 

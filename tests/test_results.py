@@ -1,6 +1,7 @@
 """The published results are generated whole: train/RESULTS.md and the README's results section
 regenerate exactly from the committed comparison (train/results/), and the comparison's tables
-carry the failure-charged score, failures, medians and paired intervals."""
+carry the three tiers, the failure-charged score, failures with their intervals, medians, paired
+intervals and the geometric mean of the per-group ratios."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ import numpy as np
 import pytest
 
 from train.compare import (
+    IN_DISTRIBUTION,
+    OFF_PROTOCOL,
     POOLED,
     README_MARKERS,
     failed_by_all,
@@ -22,9 +25,10 @@ from train.compare import (
     results_document,
     run_comparison,
     shipped_metadata,
+    summary_rows,
 )
-from train.evaluate import EpisodeResult, paired_change
-from train.suite import GROUPS, robustness_episodes
+from train.evaluate import EpisodeResult, geometric_mean, paired_change
+from train.suite import GROUPS
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -36,15 +40,21 @@ def test_results_md_and_the_readme_regenerate_exactly_from_the_committed_compari
     assert replace_block(readme, readme_block(rows, info)) == readme
 
 
-def test_the_committed_comparison_is_the_full_budget_with_every_group():
+def test_the_committed_comparison_is_the_full_budget_with_every_tier_and_protocol_v1():
     rows, info = read_results(REPO / "train" / "results")
-    assert info["n_random"] == 200 and info["n_suite"] == 50
+    assert info["n_in_distribution"] == 500 and info["n_suite"] == 64 and info["protocol"] == "v1"
+    assert len(GROUPS) * info["n_suite"] >= 1000  # enough out-of-distribution episodes to carry "no failure"
     sets = {r["set"] for r in rows}
-    assert {g.name for g in GROUPS} | {POOLED, "random", "random-disturbed", "paper-step"} <= sets
+    assert {g.name for g in GROUPS} | {POOLED, IN_DISTRIBUTION, "paper-step"} <= sets
+    assert {r["tier"] for r in rows} == {"in-distribution", "out-of-distribution", "paper"}
     for r in rows:
         assert r["ise_position_median"] <= r["ise_position_mean"] * r["episodes"]  # (a median, a mean of non-negatives)
+        assert r["failure_rate_low"] <= r["failure_rate"] <= r["failure_rate_high"]
         if r["contender"] != "flc-paper":
             assert r["ise_vs_flc_paper_low_pct"] <= r["ise_vs_flc_paper_pct"] <= r["ise_vs_flc_paper_high_pct"]
+    # every shipped contender is trained or tuned on the protocol, or is a design: no row is marked
+    assert all(rec["protocol"] in ("v1", "design") for rec in info["contenders"].values()), info["contenders"]
+    assert all(g["beyond"] for g in info["groups"].values())
 
 
 def test_publish_writes_the_documents_from_a_comparison(tmp_path):
@@ -54,11 +64,11 @@ def test_publish_writes_the_documents_from_a_comparison(tmp_path):
     start, end = README_MARKERS
     (repo / "README.md").write_text(f"# title\n\n{start}\nold\n{end}\n\nafter\n")
     out = tmp_path / "out"
-    run_comparison(out, n_random=2, n_suite=1, figures=False, paper=False)
+    run_comparison(out, n_in=2, n_suite=1, figures=False, paper=False)
     publish_results(out, repo)
     readme = (repo / "README.md").read_text()
     assert readme.startswith("# title") and readme.endswith("after\n") and "old" not in readme
-    assert "failure-charged" in readme and POOLED in readme
+    assert "failure-charged" in readme and "Out-of-distribution" in readme and "geometric mean" in readme
     text = (repo / "train" / "RESULTS.md").read_text()
     for g in GROUPS:
         assert f"| {g.name} |" in text
@@ -93,10 +103,28 @@ def test_paired_change_is_the_change_of_the_means_with_an_interval_around_it():
         paired_change(base[:3], base)
 
 
-def test_robustness_groups_are_fixed_seeded_sets_apart_from_training_and_evaluation():
-    a, b = robustness_episodes(3), robustness_episodes(3)
-    assert a == b
-    seeds = [ep.seed for eps in a.values() for ep in eps]
-    assert len(set(seeds)) == len(seeds) and min(seeds) >= 4_000_000
-    with pytest.raises(ValueError, match="n must be"):
-        robustness_episodes(0)
+def test_the_pooled_row_holds_the_geometric_mean_of_the_group_ratios_and_the_worst_group():
+    def results(name, ises, failed=()):
+        return [EpisodeResult(name, "g", k, k in failed, "", -v, {"ise_position": v, "rmse_position": v, "effort": 0.0,
+                                                                    "max_tilt_deg": 0.0, "ise_psi": 0.0}) for k, v in enumerate(ises)]
+
+    per_set = {"faster": {"flc-paper": results("flc-paper", [1.0, 3.0]), "x": results("x", [0.5, 1.5])},
+               "drag": {"flc-paper": results("flc-paper", [2.0, 2.0]), "x": results("x", [8.0, 8.0], failed=(1,))}}
+    rows = summary_rows(per_set, ["faster", "drag"])
+    pooled = next(r for r in rows if r["set"] == POOLED and r["contender"] == "x")
+    assert pooled["geomean_ratio"] == pytest.approx(geometric_mean([0.5, 4.0]))
+    assert pooled["worst_group"] == "drag" and pooled["worst_ratio"] == pytest.approx(4.0) and pooled["groups_worse"] == "drag"
+    assert pooled["failures"] == 1 and pooled["episodes"] == 4 and 0 < pooled["failure_rate_low"] < 0.25 < pooled["failure_rate_high"]
+    assert all(r["tier"] == "out-of-distribution" for r in rows)
+
+
+def test_a_contender_trained_off_the_protocol_is_marked_in_every_table():
+    from train.compare import markdown_tables, marked
+
+    rows, info = read_results(REPO / "train" / "results")
+    name = next(n for n in info["contenders"] if n.startswith("ppo-"))
+    info = {**info, "contenders": {**info["contenders"], name: {**info["contenders"][name], "protocol": None}}}
+    assert marked(name, info) == f"{name} {OFF_PROTOCOL}" and marked("flc-paper", info) == "flc-paper"
+    tables = markdown_tables(rows, info)
+    assert f"| {name} |" not in tables and tables.count(f"| {name} {OFF_PROTOCOL} |") >= 3
+    assert f"{name} {OFF_PROTOCOL}" in results_document(rows, info, {})

@@ -307,7 +307,7 @@ def test_ctrl_c_during_set_up_says_no_model_was_saved(tmp_path, monkeypatch):
 def test_compare_tiny_budget(tmp_path):
     from train.compare import run_comparison
 
-    table, rows = run_comparison(tmp_path, n_random=2, n_suite=0, figures=False, paper=False)
+    table, rows = run_comparison(tmp_path, n_in=2, n_suite=0, figures=False, paper=False)
     assert "flc-paper" in table and (tmp_path / "comparison.csv").exists() and (tmp_path / "episodes.csv").exists()
     names = {r["contender"] for r in rows}
     assert {"flc-paper", "pid"} <= names

@@ -4,20 +4,21 @@ Before the classical controllers are compared with PPO, each is tuned the way a 
 would tune it: a black-box optimiser (CMA-ES, the ``cma`` package) minimises the same cost for
 both, on the same training-distribution episodes.
 
-**Objective** (:func:`objective`): the mean over the tuning episodes of
-``ise_position + RewardWeights().effort * effort`` (the env's episode metrics, see
-:func:`train.evaluate.evaluate`): minus the env's return without its yaw and smoothness terms.
-``ise_position`` charges a failed episode ``max_position_error^2`` for every second it did not
-fly, so a gain set that crashes scores worse than any that flies.
+**Objective** (:func:`objective`): the mean over the tuning episodes of minus the env's return
+at its default reward weights (``train.protocol.OBJECTIVE``): the objective PPO's reward defines
+(PPO's recipes add shaping terms to it, see ``train/hyperparams/ppo.yml``).  Its position term
+charges a failed episode ``max_position_error^2`` for every second it did not fly, so a gain set
+that crashes scores worse than any that flies.
 
-**Episodes**: ``random`` tasks with the vehicle's mass, inertia and drag drawn by
-``ParamRandomization()`` (the comparison's training distribution), seeds ``TUNING_SEED`` =
-3000000 .. 3000000 + episodes - 1: a range no other episode set uses (PPO's training envs start
-at 0, its held-out evaluation at 500000, the comparison's random sets at 1000000 and 2000000).
-Every controller acts every ``dt`` (decimation 1), as in the comparison.  After the search the
-start and the tuned set are also scored on the comparison's 200 ``random`` episodes (seeds
-1000000..; never seen by the search) and flown on the four paper scenarios; both are recorded in
-the gain set's provenance.
+**Episodes**: the protocol's training distribution (``train.protocol.TRAINING``, the one every
+PPO model trains on), seeds ``TUNING_SEED`` = 3000000 .. 3000000 + episodes - 1: a range no other
+episode set uses (PPO's training envs start at 0, its held-out evaluation at 500000, the
+comparison's in-distribution test set at 1000000, the validation set at 5000000).  Every
+controller acts every ``dt`` (decimation 1), as in the comparison.  After the search the start and
+the tuned set are also scored on 200 validation episodes of the same distribution (seeds
+5000000..; never seen by the search, and apart from every table's) and flown on the four paper
+scenarios; both are recorded in the gain set's provenance, with the distribution whole
+(``training_distribution``) and the search's wall and CPU time.
 
 **Search spaces** (:data:`SPACES`), each a vector of log multipliers on a designed controller
 (zero: the design itself), bounded to a decade either way (``LOG_BOUND``):
@@ -70,39 +71,34 @@ from baselines.fuzzy import GAIN_SET_DIR, FLCGains
 from baselines.pid import PID_GAIN_SET_DIR, PIDBandwidths, PIDGains
 from baselines.policies import PIDPolicy
 from quad_env.cascade import LOOPS, PAPER_FLC_GAINS
-from quad_env.envs.config import RewardWeights
-from quad_env.scenarios import ParamRandomization
-from train.evaluate import Contender, Episode, EpisodeResult, episode_set, evaluate, paper_episodes
+from train.evaluate import Contender, Episode, EpisodeResult, evaluate, paper_episodes
 from train.models import package_version, quadflc_version
 from train.ppo import ZeroPolicy
+from train.protocol import OBJECTIVE, TRAINING
 
 TUNING_SEED = 3_000_000
-#: the comparison's held-out ``random`` set (train/compare.py): where the tuned sets are checked
-HELDOUT_SEED = 1_000_000
+#: the validation set's first seed (train/select.py): where the tuned sets are checked
+HELDOUT_SEED = 5_000_000
 HELDOUT_EPISODES = 200
-#: the weight of the effort in the objective: the env reward's
-EFFORT_WEIGHT = RewardWeights().effort
 #: every log multiplier lies in [-LOG_BOUND, LOG_BOUND]: a decade either way of the design
 LOG_BOUND = math.log(10.0)
 LOG_NAME = "generations.jsonl"
 CONFIG_NAME = "config.json"
 RESULT_NAME = "gain_set.json"
-OBJECTIVE_DEFINITION = ("mean over the episodes of ise_position + effort_weight * effort (env episode metrics; a failed "
-                        "episode is charged max_position_error^2 per second not flown): minus the env return without the "
-                        "yaw and smoothness terms")
+OBJECTIVE_DEFINITION = f"mean over the episodes of {OBJECTIVE}"
 
 
-def episode_cost(result: EpisodeResult, effort_weight: float = EFFORT_WEIGHT) -> float:
-    """One episode's cost: its failure-charged position ISE (m^2 s) plus ``effort_weight`` times its
-    effort (normalised U squared, s)."""
-    return result.metrics["ise_position"] + effort_weight * result.metrics["effort"]
+def episode_cost(result: EpisodeResult) -> float:
+    """One episode's cost: minus its return in an env at the default reward weights (the
+    failure-charged position ISE in m^2 s, plus the weighted yaw ISE, effort and action change)."""
+    return -result.episode_return
 
 
-def objective(results: Sequence[EpisodeResult], effort_weight: float = EFFORT_WEIGHT) -> float:
+def objective(results: Sequence[EpisodeResult]) -> float:
     """The tuning objective: the mean :func:`episode_cost` over ``results`` (lower is better)."""
     if not results:
         raise ValueError("results must hold at least one episode, got none")
-    return float(np.mean([episode_cost(r, effort_weight) for r in results]))
+    return float(np.mean([episode_cost(r) for r in results]))
 
 
 # --- what is tuned ---------------------------------------------------------------------------------
@@ -200,8 +196,10 @@ class Budget:
                 raise ValueError(f"Budget {name} must be an integer >= {low}, got {v!r}")
 
 
+#: ``ppo``: the env steps of the shipped PPO gains model's training (6M env steps at decimation 25:
+#: 150M dt steps; 256 episodes x 12 candidates x 49 generations x 1000 dt steps = 150.5M)
 BUDGETS = {"tiny": Budget(episodes=4, popsize=4, generations=3), "small": Budget(episodes=16, popsize=8, generations=10),
-           "default": Budget()}
+           "default": Budget(), "ppo": Budget(episodes=256, popsize=12, generations=49)}
 
 
 @dataclass(frozen=True)
@@ -240,7 +238,7 @@ class TuneConfig:
         return cls(**{**data, "budget": Budget(**data["budget"])})
 
     def episodes(self) -> list[Episode]:
-        return episode_set("random", self.budget.episodes, self.first_seed, param_randomization=ParamRandomization())
+        return TRAINING.episodes(self.budget.episodes, self.first_seed)
 
 
 def default_run_dir(config: TuneConfig) -> Path:
@@ -357,13 +355,14 @@ def run(config: TuneConfig, run_dir: Path | None = None, *, resume: bool = False
     episodes = config.episodes()
     env_kwargs = {"dt": config.dt}
     while len(records) < config.budget.generations and not es.stop():
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         candidates = es.ask()
         scores = [score(space, x, episodes, env_kwargs) for x in candidates]
         fitness = [s[0] for s in scores]
         es.tell(candidates, fitness)
         rec = {"generation": len(records), "candidates": [np.asarray(x).tolist() for x in candidates], "fitness": fitness,
-               "failure_rate": [s[1] for s in scores], "sigma": float(es.sigma), "wall_s": round(time.perf_counter() - t0, 3)}
+               "failure_rate": [s[1] for s in scores], "sigma": float(es.sigma), "wall_s": round(time.perf_counter() - t0, 3),
+               "cpu_s": round(time.process_time() - c0, 3)}
         _append_line(log_path, rec)
         records.append(rec)
         if on_generation is not None:
@@ -382,7 +381,7 @@ def finish(config: TuneConfig, space: FLCSpace | PIDSpace, records: list[dict[st
            name: str, command: str, heldout_episodes: int) -> TuneResult:
     """Score the start and the best candidate (tuning and held-out episodes, paper scenarios) and
     write the gain set with its provenance."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     x, fitness, generation = best_of(records)
     gains = space.decode(x, name)
     start = np.zeros(len(space.parameters))
@@ -390,14 +389,16 @@ def finish(config: TuneConfig, space: FLCSpace | PIDSpace, records: list[dict[st
     tuning = {label: score(space, v, config.episodes(), env_kwargs, label) for label, v in (("start", start), ("tuned", x))}
     heldout: dict[str, Any] = {}
     if heldout_episodes:
-        eps = episode_set("random", heldout_episodes, HELDOUT_SEED, param_randomization=ParamRandomization())
+        eps = TRAINING.episodes(heldout_episodes, HELDOUT_SEED)
         for label, v in (("start", start), ("tuned", x)):
             obj, fail = score(space, v, eps, env_kwargs, label)
             heldout[label] = {"objective": obj, "failure_rate": fail}
-        heldout = {"task": "random", "n": heldout_episodes, "first_seed": HELDOUT_SEED, **heldout}
+        heldout = {"set": "validation (the training distribution)", "n": heldout_episodes, "first_seed": HELDOUT_SEED, **heldout}
     paper = {r.task: {"failed": r.failed, "rmse_position": r.metrics["rmse_position"], "cost": episode_cost(r)}
              for r in evaluate(space.contender(gains), paper_episodes(), env_kwargs)}
     search_wall = sum(r["wall_s"] for r in records)
+    search_cpu = sum(r.get("cpu_s", 0.0) for r in records)
+    steps_per_episode = round(TRAINING.task.duration / config.dt)  # (dt steps, failed episodes counted whole)
     provenance = {
         "description": f"{space.controller.upper()} gains tuned by CMA-ES ({config.space} space: log multipliers of "
                        f"{'the paper gains' if space.controller == 'flc' else 'the pole placement'}) on the objective "
@@ -414,15 +415,17 @@ def finish(config: TuneConfig, space: FLCSpace | PIDSpace, records: list[dict[st
         "generations_run": len(records),
         "evaluations": sum(len(r["fitness"]) for r in records),
         "best_generation": generation,
-        "tuning_episodes": {"task": "random", "n": config.budget.episodes, "first_seed": config.first_seed,
-                            "param_randomization": asdict(ParamRandomization())},
+        "training_distribution": TRAINING.to_dict(),
+        "tuning_episodes": {"n": config.budget.episodes, "first_seed": config.first_seed},
+        "env_steps": sum(len(r["fitness"]) for r in records) * config.budget.episodes * steps_per_episode,
         "env_kwargs": {"dt": config.dt, "decimation": 1},
-        "objective": {"definition": OBJECTIVE_DEFINITION, "effort_weight": EFFORT_WEIGHT,
+        "objective": {"definition": OBJECTIVE_DEFINITION,
                       "start": tuning["start"][0], "tuned": tuning["tuned"][0]},
         "tuning_failure_rate": {"start": tuning["start"][1], "tuned": tuning["tuned"][1]},
         "heldout": heldout,
         "paper_scenarios": paper,
         "wall_time_s": {"search": round(search_wall, 1), "total": round(search_wall + time.perf_counter() - t0, 1)},
+        "cpu_time_s": {"search": round(search_cpu, 1), "total": round(search_cpu + time.process_time() - c0, 1)},
         "quadflc_version": quadflc_version(),
         "cma_version": package_version("cma"),
     }

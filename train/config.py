@@ -115,7 +115,6 @@ class TrainConfig:
         """The mode's section of the hyperparameter file with this config's overrides applied,
         checked by :func:`check_hyperparams` (ValueError naming the key, the value and what is allowed)."""
         hp = load_hyperparams(self.mode, self.hyperparams_file)
-        apply_protocol(hp, f"{self.hyperparams_file.name} [{self.mode}]")
         if self.total_timesteps is not None:
             hp["total_timesteps"] = self.total_timesteps
         if self.num_envs is not None:
@@ -128,7 +127,8 @@ class TrainConfig:
 
 
 def load_hyperparams(mode: str, path: Path = HYPERPARAMS_FILE) -> dict[str, Any]:
-    """The section of ``mode`` in the YAML file (a deep copy; keys checked)."""
+    """The section of ``mode`` in the YAML file (a deep copy; keys checked), with its ``protocol``'s
+    training distribution put in (:func:`apply_protocol`)."""
     data = yaml.safe_load(Path(path).read_text())
     if mode not in data:
         raise ValueError(f"{path} has no hyperparameters for mode {mode!r} (it has {sorted(data)})")
@@ -142,6 +142,7 @@ def load_hyperparams(mode: str, path: Path = HYPERPARAMS_FILE) -> dict[str, Any]
     hp.setdefault("ppo", {})
     hp.setdefault("normalize", None)
     hp.setdefault("wrappers", None)
+    apply_protocol(hp, f"{Path(path).name} [{mode}]")
     return hp
 
 
@@ -153,6 +154,8 @@ def apply_protocol(hp: dict[str, Any], where: str) -> None:
     name = hp.pop("protocol", None)
     if name is None:
         return
+    if not isinstance(hp.get("env"), dict):
+        raise ValueError(f"{where}: env must be a mapping of QuadFLC-v0 kwargs, got {hp.get('env')!r}")
     from train.protocol import PROTOCOLS
 
     if name not in PROTOCOLS:

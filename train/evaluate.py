@@ -5,7 +5,7 @@ on one episode with its substeps recorded.
 
 An :class:`Episode` is a task (a paper scenario name, or a named random task), a seed, a
 vehicle (a preset plus optional domain randomisation) and env kwargs of its own (a rotor time
-constant, a disturbance: the robustness suite's model mismatch).  The seed fixes everything
+constant, a disturbance: the out-of-distribution suite's model mismatch).  The seed fixes everything
 random in the episode (trajectory, initial state, disturbance, mass/inertia/drag perturbation)
 and is drawn by the env in the same order whatever the control mode, so a ``gains``-mode env and
 a ``direct``-mode env seeded alike fly the same episode (``tests/test_train.py`` checks it).
@@ -35,6 +35,7 @@ paired bootstrap interval.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -101,6 +102,9 @@ class Contender:
     env_kwargs: dict[str, Any]
     make_policy: Callable[[Any], Any]
     description: str = ""
+    #: how it was made: the protocol it was trained or tuned on (None: another distribution;
+    #: "design": not tuned), and its training or tuning compute (wall_s, cpu_s, env_steps in dt steps)
+    record: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -181,17 +185,44 @@ TABLE_METRICS = (("rmse_position", "RMSE pos", "m"), ("ise_position", "ISE pos",
 
 
 def summarize(results: Sequence[EpisodeResult]) -> dict[str, float]:
-    """Mean, standard deviation and median of each table metric, the failure rate, the number of
-    failures and the episode count.  ``ise_position`` and ``rmse_position`` charge failures (see
+    """Mean, standard deviation and median of each table metric, the failure rate with its 95 %
+    Wilson interval, the number of failures and the episode count.  ``ise_position`` and ``rmse_position`` charge failures (see
     the module docstring); ``effort``, ``max_tilt_deg`` and ``ise_psi`` are over the time flown."""
-    out: dict[str, float] = {"episodes": len(results), "failure_rate": float(np.mean([r.failed for r in results])),
-                             "failures": int(sum(r.failed for r in results))}
+    failures = int(sum(r.failed for r in results))
+    low, high = failure_interval(failures, len(results))
+    out: dict[str, float] = {"episodes": len(results), "failure_rate": failures / len(results), "failures": failures,
+                             "failure_rate_low": low, "failure_rate_high": high}
     for key, _, _ in TABLE_METRICS:
         v = np.array([r.metrics[key] for r in results])
         out[f"{key}_mean"] = float(v.mean())
         out[f"{key}_std"] = float(v.std(ddof=1)) if len(v) > 1 else 0.0
         out[f"{key}_median"] = float(np.median(v))
     return out
+
+
+def failure_interval(failures: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The 95 % Wilson score interval (low, high) of a failure rate from ``failures`` of ``n``
+    episodes: with 0 failures its upper end is what "no failure" can claim (about 3.8 / n)."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1 or not 0 <= failures <= n:
+        raise ValueError(f"failures and n must satisfy 0 <= failures <= n, n >= 1; got {failures!r} of {n!r}")
+    p = failures / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (0.0 if failures == 0 else max(0.0, centre - half)), (1.0 if failures == n else min(1.0, centre + half))
+
+
+def group_ratios(values: dict[str, np.ndarray], baseline: dict[str, np.ndarray]) -> dict[str, float]:
+    """Per group, the mean of ``values`` over the mean of ``baseline`` (the same episodes)."""
+    return {g: float(np.mean(values[g]) / np.mean(baseline[g])) for g in values}
+
+
+def geometric_mean(ratios: Sequence[float]) -> float:
+    """The geometric mean of positive ratios: each group counts the same, whatever its scale (the
+    pooled mean is dominated by the group with the largest errors)."""
+    r = np.asarray(list(ratios), dtype=np.float64)
+    if not len(r) or not np.all(r > 0):
+        raise ValueError(f"ratios must be a non-empty sequence of positive numbers, got {r.tolist()}")
+    return float(np.exp(np.mean(np.log(r))))
 
 
 def paired_change(values: np.ndarray, baseline: np.ndarray, resamples: int = 2000, seed: int = 0,

@@ -2,17 +2,13 @@
 
 A training run ends with two models, the final one (``model.zip``) and the one of its best
 held-out evaluation (``best_model.zip``); several seeds give several runs.  This module scores
-every candidate on the **validation set** and copies the winner to ``baselines/models``:
-
-* ``random-disturbed`` tasks, seeds 5000000.. (3 n episodes), and
-* every robustness group of ``train/suite.py`` with its task, vehicle and env kwargs, group g on
-  seeds ``5000000 + 10000 (g + 1)`` (n episodes each).
-
-These are the suite's kinds of change on seeds of their own: the comparison's sets (random
-1000000.., random-disturbed 2000000.., the suite 4000000..), the training envs (``seed + i``),
-the held-out evaluation during training (500000..) and CMA-ES (3000000..) never draw them.  The
-ranking, lowest first: failed episodes, then the mean over the groups of the ISE relative to the
-paper FLC's (each group counts the same), then that of random-disturbed.
+every candidate on the **validation set**, the protocol's training distribution
+(``train.protocol.TRAINING``) on seeds 5000000.. (``n`` episodes), and copies the winner to
+``baselines/models``.  No out-of-distribution group (``train/suite.py``) takes part: the suite is
+a test set, never a selection set.  The comparison's sets (in-distribution 1000000.., the suite
+4000000..), the training envs (``seed + i``), the held-out evaluation during training (500000..)
+and CMA-ES (3000000..) never draw these seeds.  The ranking, lowest first: failed episodes, then
+the mean ISE relative to the paper FLC's on the same episodes.
 
     python -m train.select runs/ppo-gains-s0 runs/ppo-gains-s1 --out baselines/models/ppo_gains.zip
 """
@@ -28,25 +24,23 @@ from typing import Any
 
 import numpy as np
 
-from quad_env.scenarios import ParamRandomization
 from train.compare import BASELINE, contenders
-from train.evaluate import Episode, episode_set, evaluate
+from train.evaluate import Episode, evaluate
 from train.models import load_model, metadata_path, read_metadata
-from train.suite import GROUPS
+from train.protocol import TRAINING
 
 VALIDATION_SEED = 5_000_000
-#: validation episodes per robustness group by default (random-disturbed gets three times as many)
-DEFAULT_EPISODES = 24
+#: validation episodes by default
+DEFAULT_EPISODES = 500
+#: the most validation episodes a run may ask for
+MAX_EPISODES = 100_000
 
 
 def validation_sets(n: int) -> dict[str, list[Episode]]:
-    """The validation set: random-disturbed (3 n episodes) and n episodes of each robustness group."""
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"n must be a positive number of episodes per group, got {n!r}")
-    sets = {"random-disturbed": episode_set("random-disturbed", 3 * n, VALIDATION_SEED, param_randomization=ParamRandomization())}
-    for g, group in enumerate(GROUPS):
-        sets[group.name] = group.episodes(n, VALIDATION_SEED + 10_000 * (g + 1))
-    return sets
+    """The validation set: ``n`` episodes of the training distribution, seeds from VALIDATION_SEED."""
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_EPISODES:
+        raise ValueError(f"n must be a number of validation episodes in [1, {MAX_EPISODES}], got {n!r}")
+    return {"validation": TRAINING.episodes(n, VALIDATION_SEED)}
 
 
 def candidates(paths: Sequence[Path | str]) -> list[Path]:
@@ -66,12 +60,10 @@ def candidates(paths: Sequence[Path | str]) -> list[Path]:
 
 
 def score_candidates(paths: Sequence[Path], n: int = DEFAULT_EPISODES) -> list[dict[str, Any]]:
-    """Each candidate's validation scores, ranked (best first): ``failures`` (and ``failed_in``,
-    by set), ``suite_ratio``
-    (mean over the groups of its mean ISE over the paper FLC's), ``random_disturbed_ratio``,
-    ``worst_group`` and its ratio, and the yaw ISE on random-disturbed beside the paper FLC's
-    (not ranked: the score is the position's; a policy that neglects the yaw shows here)."""
-    sets = validation_sets(n)
+    """Each candidate's validation scores, ranked (best first): ``failures``, ``ratio`` (its mean
+    ISE over the paper FLC's) and the yaw ISE beside the paper FLC's (not ranked: the score is the
+    position's; a policy that neglects the yaw shows here)."""
+    episodes = validation_sets(n)["validation"]
     modes = {read_metadata(p).get("mode") for p in paths}  # (contenders loads and checks each model)
     if len(modes) != 1:
         raise ValueError(f"the candidates must share one control mode, got {sorted(modes)}")
@@ -82,25 +74,17 @@ def score_candidates(paths: Sequence[Path], n: int = DEFAULT_EPISODES) -> list[d
         cons, shared = contenders({mode: path})
         if baseline is None:
             flc = next(c for c in cons if c.name == BASELINE)
-            flown = {s: evaluate(flc, eps, shared) for s, eps in sets.items()}
-            baseline = {s: np.mean([r.metrics["ise_position"] for r in res]) for s, res in flown.items()}
-            baseline_yaw = float(np.mean([r.metrics["ise_psi"] for r in flown["random-disturbed"]]))
+            flown = evaluate(flc, episodes, shared)
+            baseline = float(np.mean([r.metrics["ise_position"] for r in flown]))
+            baseline_yaw = float(np.mean([r.metrics["ise_psi"] for r in flown]))
         con = next(c for c in cons if c.name == f"ppo-{mode}")
-        ratios, failed = {}, {}
-        for s, eps in sets.items():
-            results = evaluate(con, eps, shared)
-            if any(r.failed for r in results):
-                failed[s] = sum(r.failed for r in results)
-            ratios[s] = float(np.mean([r.metrics["ise_position"] for r in results]) / baseline[s])
-            if s == "random-disturbed":
-                yaw = float(np.mean([r.metrics["ise_psi"] for r in results]))
-        groups = {g.name: ratios[g.name] for g in GROUPS}
-        worst = max(groups, key=groups.get)
-        rows.append({"model": str(path), "failures": sum(failed.values()), "failed_in": failed, "suite_ratio": float(np.mean(list(groups.values()))),
-                     "random_disturbed_ratio": ratios["random-disturbed"], "worst_group": worst, "worst_ratio": groups[worst],
-                     "episodes": sum(len(e) for e in sets.values()), "ratios": ratios,
-                     "yaw_ise_random_disturbed": yaw, "flc_yaw_ise_random_disturbed": baseline_yaw})
-    return sorted(rows, key=lambda r: (r["failures"], r["suite_ratio"], r["random_disturbed_ratio"]))
+        results = evaluate(con, episodes, shared)
+        rows.append({"model": str(path), "failures": int(sum(r.failed for r in results)),
+                     "failed_seeds": [r.seed for r in results if r.failed],
+                     "ratio": float(np.mean([r.metrics["ise_position"] for r in results]) / baseline),
+                     "episodes": len(episodes), "yaw_ise": float(np.mean([r.metrics["ise_psi"] for r in results])),
+                     "flc_yaw_ise": baseline_yaw, "protocol": TRAINING.name})
+    return sorted(rows, key=lambda r: (r["failures"], r["ratio"]))
 
 
 def ship(row: dict[str, Any], out: Path) -> Path:
@@ -122,19 +106,19 @@ def ship(row: dict[str, Any], out: Path) -> Path:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m train.select", description=__doc__.split("\n\n")[0])
     ap.add_argument("paths", nargs="+", help="run directories (their model.zip and best_model.zip) or model zips")
-    ap.add_argument("--episodes", type=int, default=DEFAULT_EPISODES, help="validation episodes per robustness group")
+    ap.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
+                    help=f"validation episodes of the training distribution (default {DEFAULT_EPISODES})")
     ap.add_argument("--out", type=Path, help="copy the best candidate and its metadata here (e.g. baselines/models/ppo_gains.zip)")
     args = ap.parse_args(argv)
     try:
         rows = score_candidates(candidates(args.paths), args.episodes)
     except ValueError as exc:
         ap.error(str(exc))
-    print(f"{'model':60s} {'failed':>6s} {'suite/FLC':>10s} {'rand-dist/FLC':>14s} {'yaw ISE':>8s}  worst group")
+    print(f"{'model':60s} {'failed':>6s} {'ISE/FLC':>8s} {'yaw ISE':>8s}")
     for r in rows:
-        print(f"{r['model']:60s} {r['failures']:6d} {r['suite_ratio']:10.3f} {r['random_disturbed_ratio']:14.3f} "
-              f"{r['yaw_ise_random_disturbed']:8.3f}  "
-              f"{r['worst_group']} {r['worst_ratio']:.2f}" + (f"; failed in {r['failed_in']}" if r["failed_in"] else ""))
-    print(f"(the paper FLC's yaw ISE on random-disturbed: {rows[0]['flc_yaw_ise_random_disturbed']:.3f} rad^2 s)")
+        print(f"{r['model']:60s} {r['failures']:6d} {r['ratio']:8.3f} {r['yaw_ise']:8.3f}"
+              + (f"  failed seeds {r['failed_seeds']}" if r["failed_seeds"] else ""))
+    print(f"({rows[0]['episodes']} validation episodes; the paper FLC's yaw ISE: {rows[0]['flc_yaw_ise']:.3f} rad^2 s)")
     if args.out:
         print(f"shipped {rows[0]['model']} as {ship(rows[0], args.out)}")
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,7 @@ from train.config import env_kwargs
 from train.evaluate import Contender, Episode, episode_set, evaluate, resolve_task, summarize
 from train.models import PPOPolicy, load_model, quadflc_version
 from train.ppo import ZeroPolicy
+from train.protocol import TrainingDistribution
 
 ALPHAS = (0.5, 0.75, 1.0, 1.25, 1.5)
 SEARCH_PASSES = 2
@@ -55,16 +57,21 @@ def policy_actions(policy: PPOPolicy, episodes: list[Episode], shared: dict[str,
     return np.concatenate(actions)
 
 
-def tune(model_path: Path, n_episodes: int = 64, out: Path | None = None, name: str = "tuned") -> tuple[FLCGains, dict[str, Any]]:
+def tune(model_path: Path, n_episodes: int = 64, out: Path | None = None, name: str = "tuned",
+         command: str | None = None) -> tuple[FLCGains, dict[str, Any]]:
     """Derive the tuned gain set from the gains model at ``model_path``; write it to ``out``
     (default ``baselines/gain_sets/<name>.json``) and return it with its provenance."""
+    t0, c0 = time.perf_counter(), time.process_time()
     policy = load_model(model_path, mode="gains")
     kw = env_kwargs("gains", policy.env_kwargs)
     pr = kw.pop("param_randomization", None)
     for key in ("control", "scenario", "params"):
         kw.pop(key, None)
     gain_range = float(kw.get("gain_range", 4.0))
-    episodes = episode_set("random", n_episodes, TUNING_SEED, param_randomization=pr)
+    recorded = policy.meta.get("training_distribution")
+    # the tuning episodes: the source model's training distribution (its recorded one; else its env's task)
+    episodes = (TrainingDistribution.from_dict(recorded).episodes(n_episodes, TUNING_SEED) if recorded
+                else episode_set("random", n_episodes, TUNING_SEED, param_randomization=pr))
     log_mult = np.median(policy_actions(policy, episodes, kw), axis=0) * math.log(gain_range)
     # the fixed gain sets are scored as the comparison scores the FLC: at decimation 1
     kw = {**kw, "decimation": 1}
@@ -99,11 +106,12 @@ def tune(model_path: Path, n_episodes: int = 64, out: Path | None = None, name: 
     provenance = {
         "description": "FLC output gains GU tuned from a PPO gains-mode policy: median log multiplier over the tuning "
                        "episodes' time steps, scaled by the alpha with the lowest mean ISE (train/tune_gains.py)",
+        "command": command,
         "source_model": Path(model_path).name,
         "source_model_timesteps": policy.meta.get("num_timesteps"),
         "source_model_seed": policy.meta.get("seed"),
-        "tuning_episodes": {"task": "random", "n": n_episodes, "first_seed": TUNING_SEED,
-                            "param_randomization": policy.env_kwargs.get("param_randomization")},
+        "training_distribution": recorded,
+        "tuning_episodes": {"n": n_episodes, "first_seed": TUNING_SEED},
         "env_kwargs": {k: v for k, v in kw.items() if isinstance(v, (int, float, str))},
         "policy_decimation": int(policy.env_kwargs.get("decimation", 1)),
         "median_multipliers": dict(zip(LOOPS, np.round(np.exp(log_mult), 4).tolist())),
@@ -115,8 +123,15 @@ def tune(model_path: Path, n_episodes: int = 64, out: Path | None = None, name: 
         "tuning_failure_rate": {"paper": paper_summary["failure_rate"], name: s["failure_rate"]},
         "search": [{"alpha": a, "ise_position_mean": c["ise_position_mean"], "failure_rate": c["failure_rate"]}
                    for a, _, c in candidates],
+        "how": "from PPO gains",
         "quadflc_version": quadflc_version(),
     }
+    # the compute: the source model's training and this search (its env steps are not counted: a few
+    # hundred short episodes)
+    provenance["wall_time_s"] = round(float(policy.meta.get("wall_time_s") or 0.0) + time.perf_counter() - t0, 1)
+    provenance["cpu_time_s"] = round(float(policy.meta.get("cpu_time_s") or 0.0) + time.process_time() - c0, 1)
+    decimation = int(policy.env_kwargs.get("decimation", 1))
+    provenance["env_steps"] = int(policy.meta.get("num_timesteps") or 0) * decimation
     out = Path(out) if out is not None else GAIN_SET_DIR / f"{name}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     best.to_json(out, **provenance)
@@ -129,7 +144,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=64, help="tuning episodes (default 64)")
     parser.add_argument("--out", type=Path, default=None, help="output JSON (default baselines/gain_sets/tuned.json)")
     args = parser.parse_args(argv)
-    gains, prov = tune(args.model, args.episodes, args.out)
+    import shlex
+    import sys
+
+    command = "python -m train.tune_gains " + shlex.join(sys.argv[1:] if argv is None else list(argv))
+    gains, prov = tune(args.model, args.episodes, args.out, command=command)
     print(f"multipliers {prov['multipliers']} (alpha {prov['alpha']}); tuning ISE {prov['tuning_ise_position_mean']}")
 
 
