@@ -81,3 +81,24 @@ def test_wrap_angle_stays_in_its_range_for_any_finite_input(a):
     assert -math.pi <= w < math.pi
     if abs(a) < 1e15:
         assert math.isclose(math.sin(w), math.sin(a), abs_tol=1e-9) and math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9)
+
+
+def test_evaluate_runs_torch_on_one_thread_and_restores_it():
+    import torch
+
+    from train.evaluate import Contender, episode_set, evaluate
+
+    seen = []
+
+    class Probe:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            seen.append(torch.get_num_threads())
+            return np.zeros((len(obs), 6)), state
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        evaluate(Contender("probe", {"control": "gains", "decimation": 50}, lambda env: Probe()), episode_set("random", 2, 7), {"dt": 0.01})
+        assert seen and set(seen) == {1} and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)

@@ -35,8 +35,10 @@ paired bootstrap interval.
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable, Sequence
+import sys
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -132,6 +134,24 @@ def _group(episodes: Sequence[Episode]) -> list[tuple[tuple, list[int]]]:
     return list(groups.items())
 
 
+@contextlib.contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """torch on one thread inside the block, if torch is loaded (restored after): a policy's small
+    MLP gains nothing from more, its results do not depend on the machine's thread count, and on
+    a loaded machine torch's thread pool costs 20x the CPU time (measured: a 128-128 policy flying
+    the 60-s ellipse, 29 s of CPU on 2 threads beside two trainings, 1.3 s on 1)."""
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
 def evaluate(contender: Contender, episodes: Sequence[Episode], env_kwargs: dict[str, Any] | None = None,
              batch_size: int = 256, record: bool = False) -> list[EpisodeResult]:
     """Score ``contender`` on ``episodes`` (results in the order of ``episodes``).
@@ -141,8 +161,16 @@ def evaluate(contender: Contender, episodes: Sequence[Episode], env_kwargs: dict
     of the same task, vehicle and env kwargs run together in one :class:`QuadFLCVectorEnv`, each
     env seeded with its episode's seed; the policy acts deterministically; each env's first
     episode is scored.  ``record``: each result also holds the flight as a :class:`FlightLog`
-    sampled every ``dt`` (the env records its substeps), whatever the decimation.
+    sampled every ``dt`` (the env records its substeps), whatever the decimation.  torch runs on one
+    thread meanwhile (:func:`one_torch_thread`).
     """
+    with one_torch_thread():
+        return _evaluate(contender, episodes, env_kwargs, batch_size, record)
+
+
+def _evaluate(contender: Contender, episodes: Sequence[Episode], env_kwargs: dict[str, Any] | None,
+              batch_size: int, record: bool) -> list[EpisodeResult]:
+    """The loop of :func:`evaluate`."""
     shared = dict(env_kwargs or {})
     results: list[EpisodeResult | None] = [None] * len(episodes)
     for _, idx in _group(episodes):

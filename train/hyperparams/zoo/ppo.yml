@@ -13,26 +13,46 @@ QuadFLC-v0:
   env_wrapper:
   - train.zoo.ProjectTask:
       scenario:
-        position_offset: 2.5
-        velocity_offset: 1.1
-        yaw_offset: 3.14159
-        disturbance_probability: 0.75
-        gust_amplitude: 3.2
-        gust_count: [1, 6]
-        pulse_amplitude: [0.5, 3.2]
+        duration: 10.0
+        position_offset: 0.5
+        velocity_offset: 0.3
+        attitude_offset: 0.17453292519943295
+        yaw_offset: 0.5235987755982988
+        disturbance_probability: 0.5
+        pulse_probability: 0.5
+        gust_amplitude: 1.5
+        gust_count: [1, 4]
+        pulse_amplitude: [0.5, 1.5]
+        name: random
         trajectories:
-          setpoints: {}
+          setpoints:
+            x: [-2.0, 2.0]
+            y: [-2.0, 2.0]
+            z: [0.5, 4.0]
+            psi: [-1.5707963267948966, 1.5707963267948966]
           helices:
-            omega: [0.2, 2.2]
+            radius: [0.1, 1.0]
+            omega: [0.2, 1.0]
+            climb_rate: [-0.3, 0.5]
+            z0: [1.0, 3.0]
+            psi: [-1.5707963267948966, 1.5707963267948966]
           ellipses:
-            period: [4.5, 60.0]
+            x_amplitude: [0.3, 2.0]
+            y_amplitude: [0.3, 3.0]
+            z_amplitude: [0.0, 1.5]
+            z_center: [1.5, 4.0]
+            period: [10.0, 60.0]
+            psi: [-1.5707963267948966, 1.5707963267948966]
           figure_eights:
-            period: [3.5, 30.0]
+            x_amplitude: [0.5, 2.0]
+            y_amplitude: [0.3, 1.5]
+            z: [1.0, 4.0]
+            period: [8.0, 30.0]
+            psi: [-1.5707963267948966, 1.5707963267948966]
       param_randomization:
-        mass_scale: [0.55, 1.6]
-        inertia_scale: [0.8, 2.2]
-        drag_scale: [0.5, 5.5]
-      motor_tau: [0.015, 0.09]
+        mass_scale: [0.8, 1.2]
+        inertia_scale: [0.8, 1.2]
+        drag_scale: [0.5, 2.0]
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.92}
   n_steps: 64
   batch_size: 4096
