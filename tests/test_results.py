@@ -55,6 +55,10 @@ def test_the_committed_comparison_is_the_full_budget_with_every_tier_and_protoco
     # every shipped contender is trained or tuned on the protocol, or is a design: no row is marked
     assert all(rec["protocol"] in ("v1", "design") for rec in info["contenders"].values()), info["contenders"]
     assert all(g["beyond"] for g in info["groups"].values())
+    # the paper tier carries the paper's requirements each contender meets
+    paper = [r for r in rows if r["tier"] == "paper"]
+    assert paper and all(0 <= r["requirements_passed"] <= r["requirements"] >= 1 for r in paper)
+    assert all(r["requirements_passed"] == r["requirements"] for r in paper if r["contender"] == "flc-paper")
 
 
 def test_publish_writes_the_documents_from_a_comparison(tmp_path):

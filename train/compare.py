@@ -173,8 +173,8 @@ def run_comparison(out_dir: Path, n_in: int = 500, n_suite: int = 64, models: di
     total, done = len(sets) * len(cons), 0
     for set_name, episodes in sets.items():
         per_set[set_name] = {}
-        for c in cons:
-            per_set[set_name][c.name] = evaluate(c, episodes, shared)
+        for c in cons:  # (the paper flights are recorded, for their requirements)
+            per_set[set_name][c.name] = evaluate(c, episodes, shared, record=set_name in PAPER_SCENARIOS)
             done += 1
             if progress is not None:
                 progress(done, total, f"{set_name}: {c.name}")
@@ -231,7 +231,7 @@ def summary_rows(per_set: dict[str, dict[str, list[EpisodeResult]]], suite: Sequ
             ratio = float(ise.mean() / base.mean()) if base.sum() > 0 else math.nan
             rows.append({"set": set_name, "tier": tier_of(set_name), "contender": name, **summarize(res), "ise_ratio": ratio,
                          "ise_vs_flc_paper_pct": change, "ise_vs_flc_paper_low_pct": low, "ise_vs_flc_paper_high_pct": high,
-                         **((extra or {}).get(name, {}))})
+                         **requirement_counts(res), **((extra or {}).get(name, {}))})
 
     for set_name, results in per_set.items():
         add(set_name, results)
@@ -249,6 +249,17 @@ def summary_rows(per_set: dict[str, dict[str, list[EpisodeResult]]], suite: Sequ
                            "groups_worse": " ".join(g for g in suite if ratios[g] > 1.0)}
         add(POOLED, pooled, strata, extra)
     return rows
+
+
+def requirement_counts(results: Sequence[EpisodeResult]) -> dict[str, int]:
+    """The paper's requirements (quad_env.requirements) the recorded flights of ``results`` pass and
+    hold (empty when they were not recorded, or are no paper scenario)."""
+    from quad_env.requirements import check_requirements
+
+    if not results or any(r.log is None for r in results):
+        return {}
+    checks = [c for r in results for c in check_requirements(r.log)]
+    return {"requirements_passed": sum(c.passed for c in checks), "requirements": len(checks)} if checks else {}
 
 
 def _write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
@@ -351,8 +362,9 @@ def tier_table(rows: Sequence[dict[str, Any]], info: dict[str, Any]) -> str:
     names = list(dict.fromkeys(r["contender"] for r in rows))
     paper = [s for s in PAPER_SCENARIOS if any(r["set"] == s for r in rows)]
     lines = ["| controller | OOD: geo. mean of group ratios | OOD: pooled change | OOD: worst group | OOD: groups worse than FLC "
-             "| OOD: failed [95 % CI] | in-dist.: change | in-dist.: failed | paper: geo. mean ratio | paper: at or below FLC |",
-             "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|"]
+             "| OOD: failed [95 % CI] | in-dist.: change | in-dist.: failed | paper: geo. mean ratio | paper: at or below FLC "
+             "| paper: requirements met |",
+             "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name in names:
         pooled, ind = by.get((POOLED, name)), by.get((IN_DISTRIBUTION, name))
         cells = [marked(name, info)]
@@ -365,11 +377,21 @@ def tier_table(rows: Sequence[dict[str, Any]], info: dict[str, Any]) -> str:
         cells += [_change(ind), _failures(ind)] if ind else ["", ""]
         if paper:
             ratios = [by[(s, name)]["ise_ratio"] for s in paper]
-            cells += [f"{geometric_mean(ratios):.2f}x", f"{sum(v <= 1.0 for v in ratios)}/{len(ratios)}"]
+            cells += [f"{geometric_mean(ratios):.2f}x", f"{sum(v <= 1.0 for v in ratios)}/{len(ratios)}", _requirements(by, paper, name)]
         else:
-            cells += ["", ""]
+            cells += ["", "", ""]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _requirements(by: dict[tuple[str, str], dict[str, Any]], paper: Sequence[str], name: str) -> str:
+    """The paper requirements a contender meets on the paper scenarios, and the scenarios it misses one of."""
+    rows = [by[(s, name)] for s in paper if isinstance(by[(s, name)].get("requirements"), int)]
+    if not rows:
+        return ""
+    passed, total = sum(r["requirements_passed"] for r in rows), sum(r["requirements"] for r in rows)
+    missed = [r["set"].removeprefix("paper-") for r in rows if r["requirements_passed"] < r["requirements"]]
+    return f"{passed}/{total}" + (f" (not {', '.join(missed)})" if missed else "")
 
 
 def markdown_tables(rows: Sequence[dict[str, Any]], info: dict[str, Any]) -> str:
@@ -533,7 +555,9 @@ def readme_block(rows: Sequence[dict[str, Any]], info: dict[str, Any]) -> str:
            f"tuned on protocol {info['protocol']}, the env's default random task and vehicle randomisation. "
            f"**Out-of-distribution**: {len(groups)} groups of {info['n_suite']} episodes ({', '.join(groups)}), each beyond "
            f"the training distribution on a named axis; **in-distribution**: {info['n_in_distribution']} fresh episodes of it; "
-           "**paper**: the four paper scenarios. Ratios and changes are against the paper FLC (below 1, or negative, is better).",
+           "**paper**: the four paper scenarios, with the paper's requirements each controller meets "
+           "([docs/fidelity.md](docs/fidelity.md#what-the-project-measured)). Ratios and changes are against the paper FLC "
+           "(below 1, or negative, is better).",
            "", tier_table(rows, info), "![scoreboard](docs/figures/scoreboard.png)", "",
            *reading(rows, info, detail=False), "",
            "Per controller and group, with medians and 95 % intervals: [train/RESULTS.md](train/RESULTS.md). "
