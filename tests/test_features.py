@@ -45,20 +45,27 @@ def test_a_bad_scenario_section_is_refused_before_a_run_naming_the_key(section, 
     assert all(w in str(info.value) for w in words), str(info.value)
 
 
-def test_the_gains_training_distribution_covers_the_suites_kinds_of_change():
-    hp = TrainConfig(mode="gains").hyperparams()
-    task = env_kwargs("gains", hp["env"])["scenario"]
-    pr = env_kwargs("gains", hp["env"])["param_randomization"]
-    by_name = {g.name: g for g in GROUPS}
-    assert task.yaw_offset >= by_name["yaw-offset"].task.yaw_offset - 1e-5
-    assert task.position_offset >= by_name["larger-steps"].task.position_offset
-    assert task.gust_amplitude >= by_name["strong-gusts"].task.gust_amplitude
-    assert task.pulse_amplitude[1] >= by_name["strong-pulses"].task.pulse_amplitude[1]
-    helices = [f for f in task.trajectories.families if isinstance(f, RandomHelices)]
-    assert helices and helices[0].omega[1] >= 2.0
-    assert pr.mass_scale[0] <= 0.6 and pr.mass_scale[1] >= 1.5 and pr.inertia_scale[1] >= 2.0 and pr.drag_scale[1] >= 5.0
-    low, high = hp["wrappers"]["motor_tau"]
-    assert low <= 0.02 and high >= 0.08
+@pytest.mark.parametrize("mode", ["gains", "residual", "direct", "rates"])
+def test_every_mode_trains_on_protocol_v1_and_an_override_takes_it_off(mode):
+    from train.config import training_distribution
+    from train.protocol import TRAINING, TrainingDistribution, protocol_of
+
+    hp = TrainConfig(mode=mode).hyperparams()
+    record = training_distribution(mode, hp)
+    assert record["protocol"] == "v1" and TrainingDistribution.from_dict(record) == TRAINING
+    kw = env_kwargs(mode, hp["env"])
+    assert kw["scenario"] == TRAINING.task and kw["param_randomization"] == TRAINING.vehicle
+    wider = TrainConfig(mode=mode, env_kwargs={"param_randomization": {"mass_scale": [0.5, 1.6]}}).hyperparams()
+    assert protocol_of(training_distribution(mode, wider)) is None and training_distribution(mode, wider)["protocol"] == "custom"
+    rotor = {**hp, "wrappers": {**(hp["wrappers"] or {}), "motor_tau": [0.02, 0.08]}}
+    assert training_distribution(mode, rotor)["motor_tau"] == [0.02, 0.08] and protocol_of(training_distribution(mode, rotor)) is None
+
+
+def test_an_unknown_protocol_is_refused_naming_it(tmp_path):
+    path = tmp_path / "hp.yml"
+    path.write_text("gains:\n  protocol: v9\n  total_timesteps: 10\n  num_envs: 1\n  env: {}\n")
+    with pytest.raises(ValueError, match="protocol must be one of .'v1'. or left out, got 'v9'"):
+        load_hyperparams("gains", path)
 
 
 @pytest.mark.parametrize("section", [{"motor_tau": [0.09, 0.02]}, {"motor_tau": [-1.0, 0.1]}, {"motor_tau": 0.05},
