@@ -134,7 +134,7 @@ def _errors(name: str, **changes: Any) -> InitialErrors:
 
 #: the groups, in the order of the tables
 GROUPS: tuple[Group, ...] = (
-    Group("faster", "helices, ellipses and figure-eights 1.1-2.5x faster than any in training",
+    Group("faster", "helices, ellipses and figure-eights 1.1-2x faster than any in training",
           _task("faster", trajectories=_FAST)),
     Group("larger-steps", "set-point steps of 1.5-3 m (training: up to 0.87 m)",
           _errors("larger-steps", trajectories=_SETPOINTS, position_offset=0.0, velocity_offset=0.0, position_error=(1.5, 3.0))),
