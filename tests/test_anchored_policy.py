@@ -17,6 +17,7 @@ from train.config import TrainConfig, env_kwargs
 from train.models import load_model
 from train.policies import sync_anchor
 from train.ppo import train
+from train.sb3_guard import LOAD_ANYWAY
 
 ERRORS = list(range(8))  # position, velocity, yaw and yaw-rate errors of the paper observation
 
@@ -48,8 +49,8 @@ def test_the_mean_action_is_exactly_zero_where_the_anchored_entries_are(models):
     off = obs.copy()
     off[:, 0] = 0.5  # half a metre off the reference in x
     assert np.abs(policy.predict(off)[0]).max() > 1e-4
-    # SB3's own loader restores the class and its anchor: the same actions
-    sb3 = PPO.load(models["anchored"], device="cpu")
+    # SB3's own loader (past the guard) restores the class and its anchor: the same actions
+    sb3 = PPO.load(models["anchored"], device="cpu", custom_objects=LOAD_ANYWAY)
     assert type(sb3.policy).__name__ == "AnchoredMlpPolicy"
     for o in (obs, off):
         np.testing.assert_array_equal(sb3.predict(policy.normalize(o), deterministic=True)[0], policy.predict(o)[0])
@@ -67,7 +68,7 @@ def test_only_the_anchored_actions_vanish_on_the_reference(models):
     obs[:, ERRORS] = 0.0
     action = policy.predict(obs)[0]
     assert np.all(action[:, 1:] == 0.0) and np.abs(action[:, 0]).min() > 0.0  # the altitude loop's keeps its bias
-    sb3 = PPO.load(models["z-free"], device="cpu")
+    sb3 = PPO.load(models["z-free"], device="cpu", custom_objects=LOAD_ANYWAY)
     assert sb3.policy.anchored_actions == [1, 2, 3, 4, 5]
     np.testing.assert_array_equal(sb3.predict(policy.normalize(obs), deterministic=True)[0], action)
 

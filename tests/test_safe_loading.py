@@ -25,6 +25,7 @@ from quad_env.envs.env import QuadFLCEnv
 from train.config import TrainConfig
 from train.models import METADATA_FORMAT, load_model, shipped_model
 from train.ppo import RunSetupError, checkpoints, latest_checkpoint, resume, rotate_checkpoints, train
+from train.sb3_guard import LOAD_ANYWAY
 
 MODES = ("gains", "residual", "direct", "rates")
 
@@ -61,7 +62,7 @@ def test_sb3_load_runs_the_plant(tmp_path):
 
     marker = tmp_path / "marker"
     path = planted_model(tmp_path, marker)
-    PPO.load(path, device="cpu")
+    PPO.load(path, device="cpu", custom_objects=LOAD_ANYWAY)  # (past the guard entry, which would stop it first)
     assert marker.exists()
 
 
@@ -103,7 +104,7 @@ def test_shipped_models_act_exactly_as_with_ppo_load(mode):
     from stable_baselines3 import PPO
 
     policy = load_model(shipped_model(mode), mode=mode)
-    reference = PPO.load(shipped_model(mode), device="cpu")  # trusted: our own file
+    reference = PPO.load(shipped_model(mode), device="cpu", custom_objects=LOAD_ANYWAY)  # trusted: our own file
     ours, theirs = policy.model.policy.state_dict(), reference.policy.state_dict()
     assert ours.keys() == theirs.keys() and all(torch.equal(ours[k], theirs[k]) for k in ours)
     from train.config import env_kwargs

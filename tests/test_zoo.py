@@ -101,6 +101,10 @@ def test_the_zoo_trains_and_its_model_is_scored(tmp_path):
     meta = json.loads(model.with_suffix(".json").read_text())
     assert meta["mode"] == "gains" and meta["obs_normalization"] is not None
     assert meta["env_kwargs"]["decimation"] == 25 and "param_randomization" in meta["env_kwargs"]
+    from stable_baselines3 import PPO
+
+    with pytest.raises(ValueError, match=r"load it with train\.models\.load_model"):
+        PPO.load(model, device="cpu")  # (the imported copy would fly without the statistics)
 
     from train.compare import contenders
     from train.evaluate import episode_set, evaluate

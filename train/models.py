@@ -5,7 +5,8 @@ A model ``ppo_gains.zip`` has ``ppo_gains.json`` beside it with the control mode
 and action sizes, the policy (``MlpPolicy`` and its ``policy_kwargs`` in JSON form, the
 activation function by name), the env kwargs it was trained with, the quadflc and library
 versions it was trained on and (with VecNormalize) the observation statistics.  The zip is SB3's
-own format, so ``PPO.load`` opens it.
+own format, with one entry added (:mod:`train.sb3_guard`): ``PPO.load``, which reads no metadata
+and would fly the policy on raw observations, stops with a one-line ValueError pointing here.
 
 :func:`load_model` reads the metadata first and refuses, with a one-line ValueError, a model for
 another mode or observation layout, a policy or env kwargs this version would not build, or
@@ -17,12 +18,14 @@ ignored and replaced by what the metadata says, and ``policy.pth`` read with
 **Security**: :func:`load_model`, and everything that flies a model through it (``quadflc fly
 --controller PATH``, ``train/compare.py``, :mod:`quadflc.model_controller`), unpickles nothing
 of the file: a zip whose ``data`` holds planted pickled code loads without running it
-(``tests/test_safe_loading.py``).  SB3's own ``PPO.load`` does unpickle ``data``; use it only on
-files you trust.
+(``tests/test_safe_loading.py``).  SB3's own ``PPO.load`` stops at the guard entry of
+:mod:`train.sb3_guard`, before any other pickle of the file; with ``custom_objects=LOAD_ANYWAY``
+it unpickles ``data``: use that only on files you trust.
 """
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import math
@@ -40,6 +43,7 @@ import numpy as np
 from quad_env.core import OBS_SIZE
 from train.config import ANCHORED_POLICY, MODES, check_env_kwargs, policy_class_name, policy_kwargs, policy_kwargs_section
 from train.config import env_kwargs as env_kwargs_of
+from train.sb3_guard import guard_zip
 
 #: version 2 adds ``policy`` and ``policy_kwargs``, which loading without unpickling needs
 METADATA_FORMAT = 2
@@ -156,7 +160,7 @@ def save_model(model, path: Path, *, mode: str, env_kwargs: dict[str, Any], vec_
         "versions": library_versions(),
         **extra,
     }
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, guard_zip(buf.getvalue(), str(path)))  # PPO.load refuses it (train/sb3_guard.py)
     atomic_write_bytes(metadata_path(path), (json.dumps(meta, indent=2) + "\n").encode())
     return path
 
@@ -246,6 +250,24 @@ def _is_finite_number(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
+@contextlib.contextmanager
+def one_torch_thread():
+    """Torch on one thread inside (restored after), as in training (``train/ppo.py``): a policy's
+    actions then do not depend on the machine's thread count.  (On two threads the actions of a
+    batch of 5 or 7 observations differ from one thread's in their last bits.)"""
+    import torch
+
+    threads = torch.get_num_threads()
+    if threads == 1:
+        yield
+        return
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
 @dataclass
 class PPOPolicy:
     """A trained PPO model as a policy: observation normalisation (if any) then ``model.predict``.
@@ -282,7 +304,9 @@ class PPOPolicy:
         return out.astype(np.float32)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        action, _ = self.model.predict(self.normalize(observation), state, episode_start, deterministic=deterministic)
+        obs = self.normalize(observation)
+        with one_torch_thread():
+            action, _ = self.model.predict(obs, state, episode_start, deterministic=deterministic)
         return action, state
 
     def for_env(self, env, decimation: int | None = None) -> PPOPolicy:

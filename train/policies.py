@@ -20,8 +20,9 @@ critic is the plain MLP.
 ``policy_kwargs: {anchored_entries: [0, 1, ...]}`` in ``train/hyperparams/ppo.yml`` selects it.
 With VecNormalize the policy sees normalised observations: :func:`sync_anchor` sets the anchor
 to the normalisation of zero from the running statistics (the training callback does it at the
-start of every rollout, :func:`train.models.save_model` before saving).  ``PPO.load`` restores
-the class, its ``anchored_entries`` and its anchor (a buffer of the state dict).
+start of every rollout, :func:`train.models.save_model` before saving).  :func:`train.models.load_model`
+(and ``PPO.load`` with ``train.sb3_guard.LOAD_ANYWAY``) restores the class, its
+``anchored_entries`` and its anchor (a buffer of the state dict).
 """
 
 from __future__ import annotations

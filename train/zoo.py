@@ -252,8 +252,9 @@ def import_run(run_dir: Path | str, out_dir: Path | str, which: str = "final") -
     ``"best"``, its ``best_model.zip``) to ``out_dir/model.zip`` with its metadata JSON (format 2,
     :func:`train.models.save_model`'s fields) beside it; return the zip's path.  The mode, env
     kwargs and policy come from the run's ``config.yml``; the observation statistics from its
-    ``vecnormalize.pkl`` (:func:`read_vecnormalize`).  The zip is copied as it is (SB3's format;
-    :func:`train.models.load_model` reads it without unpickling)."""
+    ``vecnormalize.pkl`` (:func:`read_vecnormalize`).  The zip is copied with the entry that makes
+    ``PPO.load`` refuse it (:mod:`train.sb3_guard`: it would fly without the statistics), every
+    member as it was otherwise; :func:`train.models.load_model` reads it without unpickling."""
     from train.models import (
         METADATA_FORMAT,
         POLICY_CLASS,
@@ -265,6 +266,7 @@ def import_run(run_dir: Path | str, out_dir: Path | str, which: str = "final") -
         read_zip_members,
         sb3_data,
     )
+    from train.sb3_guard import guard_zip
 
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     if which not in ("final", "best"):
@@ -316,7 +318,7 @@ def import_run(run_dir: Path | str, out_dir: Path | str, which: str = "final") -
     check_env_kwargs(mode, env, f"{run_dir} env_kwargs")
     check_metadata(meta, out, mode)
     out_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(out, raw)
+    atomic_write_bytes(out, guard_zip(raw, str(model_zip)))
     atomic_write_bytes(metadata_path(out), (json.dumps(meta, indent=2) + "\n").encode())
     return out
 
