@@ -72,6 +72,11 @@ def test_a_run_with_the_extended_observation_records_it_and_its_wall_times(tmp_p
     best = json.loads((config.run_dir / "best_model.json").read_text())
     assert final["observation_size"] == 54 and final["env_kwargs"]["observation"] == "extended"
     assert 0 < best["wall_time_s"] <= final["wall_time_s"]
+    # recorded as measured, not rounded (a tiny run's first evaluation comes within 0.05 s, which
+    # rounding to 0.1 s recorded as 0.0)
+    session = json.loads((config.run_dir / "run.json").read_text())["sessions"][-1]
+    for wall in (best["wall_time_s"], final["wall_time_s"], session["wall_time_s"]):
+        assert wall != round(wall, 3)
     policy = load_model(path, mode="rates")
     policy.for_env(QuadFLCEnv(control="rates", decimation=2, observation="extended"))
     with pytest.raises(ValueError, match="trained with observation"):

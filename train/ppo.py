@@ -9,7 +9,7 @@ or ``quadflc train gains --seed 0 --run-dir runs/gains``.  The config and hyperp
 checked, and the envs and the model built, before the run directory is created; it then holds::
 
     config.json        the TrainConfig            hyperparams.yml  PPO and env settings used
-    run.json           seed, package versions, command line and wall time of each session
+    run.json           seed, package versions, command line and wall time (s, as measured) of each session
     checkpoints/       ckpt_<env steps>/ folders, each written whole (temp folder + os.replace)
     evaluations.csv    the held-out evaluation during training      tb/  TensorBoard logs
     model.zip + model.json            the final model (or the one saved on Ctrl-C)
@@ -178,7 +178,7 @@ class TrainingCallback(BaseCallback):
             self.best_ise = score
             save_model(self.model, self.run_dir / "best_model.zip", mode=self.config.mode, env_kwargs=self.hp["env"],
                        vec_normalize=self.model.get_vec_normalize_env(), seed=self.config.seed, evaluation=row,
-                       wall_time_s=round(self.elapsed(), 1))
+                       wall_time_s=self.elapsed())
         return row
 
 
@@ -488,10 +488,10 @@ def _learn(model: PPO, config: TrainConfig, hp: dict[str, Any], callback: Traini
     except KeyboardInterrupt:
         save_model(model, final, mode=config.mode, env_kwargs=hp["env"], vec_normalize=model.get_vec_normalize_env(),
                    seed=config.seed, interrupted=True)
-        update_last_session(run_dir, wall_time_s=round(time.perf_counter() - t0, 1), interrupted_at=int(model.num_timesteps))
+        update_last_session(run_dir, wall_time_s=time.perf_counter() - t0, interrupted_at=int(model.num_timesteps))
         raise TrainingInterrupted(final) from None
     evaluation = callback.run_evaluation() if config.eval_episodes and steps > 0 else None
     save_model(model, final, mode=config.mode, env_kwargs=hp["env"], vec_normalize=model.get_vec_normalize_env(),
-               seed=config.seed, evaluation=evaluation, wall_time_s=round(callback.elapsed(), 1))
-    update_last_session(run_dir, wall_time_s=round(time.perf_counter() - t0, 1), finished_at=int(model.num_timesteps))
+               seed=config.seed, evaluation=evaluation, wall_time_s=callback.elapsed())
+    update_last_session(run_dir, wall_time_s=time.perf_counter() - t0, finished_at=int(model.num_timesteps))
     return final
