@@ -19,7 +19,6 @@ from baselines.fuzzy import FLCCascade
 from quad_env import ParamRandomization, QuadParams, simulate
 from quad_env.envs.batch import EPISODE_METRICS, REWARD_TERMS
 from quad_env.envs.env import OBS_LABELS, QuadFLCEnv
-from quad_env.envs.registration import MAX_EPISODE_STEPS
 from quad_env.envs.vector import QuadFLCVectorEnv
 
 CONTROL_MODES = ("gains", "residual", "direct", "rates")
@@ -74,7 +73,7 @@ def test_sb3_env_checker_passes_without_warnings(control, scenario):
 def test_gym_make_gives_the_documented_spaces(control):
     env = gym.make("QuadFLC-v0", control=control)
     assert isinstance(env.unwrapped, QuadFLCEnv)
-    assert env.spec.max_episode_steps == MAX_EPISODE_STEPS
+    assert env.spec.max_episode_steps is None  # (each episode ends itself at its scenario's duration)
     obs_space, act_space = env.observation_space, env.action_space
     assert obs_space.shape == (23,) and obs_space.dtype == np.float64
     assert len(OBS_LABELS) == 23
@@ -86,6 +85,30 @@ def test_gym_make_gives_the_documented_spaces(control):
     assert obs.dtype == np.float64 and obs in obs_space
     assert isinstance(reward, float) and isinstance(terminated, bool) and isinstance(truncated, bool)
     env.close()
+
+
+@pytest.mark.parametrize("duration", [100.0, 61.234])
+def test_an_episode_through_gym_make_lasts_its_scenarios_duration(duration):
+    # longer than the longest paper scenario (60 s): no registered step limit cuts it short
+    from quad_env import Scenario
+    from quad_env.trajectory import Setpoint
+
+    point = np.zeros(12)
+    point[10] = 1.0
+    scenario = Scenario("long hover", Setpoint(0.0, 0.0, 1.0, 0.0), point, duration=duration)
+    steps = round(duration / 0.01)
+    env = gym.make("QuadFLC-v0", scenario=scenario)
+    env.reset(seed=0)
+    for k in range(1, steps + 1):
+        _, _, terminated, truncated, info = env.step(np.zeros(6))
+        assert not terminated and truncated == (k == steps)
+    assert info["episode_metrics"]["duration"] == pytest.approx(steps * 0.01)
+    venv = gym.make_vec("QuadFLC-v0", num_envs=2, vectorization_mode="vector_entry_point", scenario=scenario)
+    venv.reset(seed=0)
+    for k in range(1, steps + 1):
+        _, _, terminated, truncated, info = venv.step(np.zeros((2, 6)))
+        assert not terminated.any() and truncated.all() == (k == steps)
+    np.testing.assert_allclose(info["duration"], steps * 0.01)
 
 
 @pytest.mark.parametrize("control", CONTROL_MODES)

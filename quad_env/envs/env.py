@@ -120,7 +120,8 @@ class QuadFLCEnv(gym.Env):
       last finite one, for a divergence), so the observation stays finite;
       ``info["termination_reason"]`` says which.
     * ``truncated``: the scenario's duration (10 s for the random task, 20 or 60 s for the paper
-      scenarios) is reached.  The registered ``max_episode_steps`` (6000) is only a safety net.
+      scenarios, a user's ``Scenario``'s own) is reached.  QuadFLC-v0 registers no
+      ``max_episode_steps``: ``gym.make`` adds no ``TimeLimit`` that would end a long scenario first.
 
     At the end of an episode ``info["episode_metrics"]`` holds the failure-charged ise_position
     and rmse_position (docs/scoring.md), ise_position_flown, ise_x, ise_y, ise_z, ise_psi,

@@ -1,10 +1,13 @@
-"""Registration of QuadFLC-v0 with string entry points (nothing heavy is imported here)."""
+"""Registration of QuadFLC-v0 with string entry points (nothing heavy is imported here).
+
+No ``max_episode_steps`` is registered: every episode ends itself, ``truncated`` at its
+scenario's duration (10 s for the random task, 20 or 60 s for the paper scenarios, whatever a
+``Scenario`` of the user's says, up to 10 million dt steps), so ``gym.make`` adds no
+``TimeLimit`` that would cut a longer scenario short.  ``gym.make(..., max_episode_steps=N)``
+still adds one for a caller who wants it.
+"""
 
 from __future__ import annotations
-
-#: Upper bound on episode length in env steps: the longest paper scenario (60 s) at dt = 0.01.
-#: Each scenario ends itself (truncated) at its own duration, before this limit.
-MAX_EPISODE_STEPS = 6000
 
 
 def register_envs() -> None:
@@ -16,5 +19,4 @@ def register_envs() -> None:
         id="QuadFLC-v0",
         entry_point="quad_env.envs.env:QuadFLCEnv",
         vector_entry_point="quad_env.envs.vector:QuadFLCVectorEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
     )
