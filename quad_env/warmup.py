@@ -22,6 +22,7 @@ few seconds).  It prints one line per stage to stderr with its wall and CPU time
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import time
 
@@ -100,13 +101,29 @@ def warm_up(stages=STAGES, report=None) -> dict[str, tuple[float, float]]:
     times = {}
     if report is not None:
         report(f"quad_env.warmup: compiling the core into {cache_dir()} (kernels already there are only loaded)")
-    for name, what, run in stages:
-        t0, c0 = time.perf_counter(), time.process_time()
-        run()
-        times[name] = (time.perf_counter() - t0, time.process_time() - c0)
-        if report is not None:
-            report(f"quad_env.warmup: {name} ({what}): {times[name][0]:.1f} s ({times[name][1]:.1f} s of CPU)")
+    # the library's compile notice ends with a hint to run this very warm-up: not shown while it runs
+    hint = _WithoutCompileNotice()
+    logger = logging.getLogger("quad_env")
+    logger.addFilter(hint)
+    try:
+        for name, what, run in stages:
+            t0, c0 = time.perf_counter(), time.process_time()
+            run()
+            times[name] = (time.perf_counter() - t0, time.process_time() - c0)
+            if report is not None:
+                report(f"quad_env.warmup: {name} ({what}): {times[name][0]:.1f} s ({times[name][1]:.1f} s of CPU)")
+    finally:
+        logger.removeFilter(hint)
     return times
+
+
+class _WithoutCompileNotice(logging.Filter):
+    """Drops the compile notice (quad_env._numba_cache.COMPILE_NOTICE); passes every other record."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        from quad_env._numba_cache import COMPILE_NOTICE
+
+        return not record.getMessage().startswith(COMPILE_NOTICE.split("{")[0])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -225,24 +225,34 @@ def main(argv: list[str] | None = None) -> int:
         _child()
         return 0
 
+    from train.progress import progress
+
     reps = 3 if args.quick else 9
     steps = 50 if args.quick else 200
+    env_reps = max(reps, 7)
     rows: list[tuple[str, str, str, str]] = []
     cache_dir = None
+    # the measurements, for the progress display: the subprocesses, the two scenario timings, the env-step rounds
+    bar = progress("quadflc bench: core speed", total=(1 if args.quick else 2) + 2 + env_reps + 1, unit="measurements").start()
     if args.quick:
         rows.append(("first use on an empty cache", "not measured (--quick)", "-", "-"))
+        bar.describe("first use (a subprocess)")
         warm = _run_child(None)
         warm_label = "default numba cache"
     else:
         cache_dir = tempfile.mkdtemp(prefix="quadflc-numba-")
+        bar.describe("first use on an empty cache (a subprocess compiles the core)")
         cold = _run_child(cache_dir)
+        bar.advance()
         rows += _first_use_rows(cold, "cold (empty cache)", cold=True)
         rows.append(("cold: total", _seconds(tuple(sum(v[i] for v in cold.values()) for i in (0, 1))), "-", "-"))
+        bar.describe("first use on the cache just built (a subprocess)")
         warm = _run_child(cache_dir)
         warm_label = "warm (cached, as after python -m quad_env.warmup)"
         # the rest runs on the cache just built (set before numba is imported in this process)
         os.environ["NUMBA_CACHE_DIR"] = cache_dir
     rows += _first_use_rows(warm, warm_label)
+    bar.advance()
 
     try:
         import numba
@@ -252,16 +262,20 @@ def main(argv: list[str] | None = None) -> int:
         from quad_env.core import rollout_serial as rollout_kernel
 
         # (b) one 60 s scenario
+        bar.describe(f"one 60 s scenario ({SCENARIO}): simulate()")
         controller = FLCCascade()
         log = quad_env.simulate(SCENARIO, controller, dt=DT)  # compiled already; also a sanity check
         assert not log.diverged and log.t[-1] == 60.0
         sim_ms = _median_ms(lambda: quad_env.simulate(SCENARIO, controller, dt=DT), max(reps, 7))
+        bar.advance()
+        bar.describe(f"one 60 s scenario ({SCENARIO}): the bare kernel")
         ra = rollout_args()
         def bare_rollout():  # fresh initial state and memory each time (the kernel advances them in place)
             rollout_kernel(ra[0].copy(), ra[1].copy(), *ra[2:])
 
         bare_rollout()
         kernel_ms = _median_ms(bare_rollout, max(reps, 7))
+        bar.advance()
         ok = sim_ms < REQUIRED_SCENARIO_MS
         rows.append((f"60 s scenario ({SCENARIO}, dt = {DT}): simulate(), median of {max(reps, 7)}",
                      f"{sim_ms:.2f} ms", f"< {REQUIRED_SCENARIO_MS:g} ms", _status(ok)))  # fmt: skip
@@ -270,16 +284,18 @@ def main(argv: list[str] | None = None) -> int:
 
         # (c) the batched env step: the batch sizes in turn, round after round, so that each
         # median spans the whole measurement (the machine's speed drifts from minute to minute)
-        env_reps = max(reps, 7)
+        bar.describe(f"the batched env step at N = {', '.join(map(str, BATCH_SIZES))}")
         benches = {n: EnvBench(n, steps) for n in BATCH_SIZES}
         walls: dict[int, list[float]] = {n: [] for n in BATCH_SIZES}
         cpus: dict[int, list[float]] = {n: [] for n in BATCH_SIZES}
         for bench in benches.values():
             bench.run()  # warm up (and first-touch the arrays)
+        bar.advance()
         for _ in range(env_reps):
             for n, bench in benches.items():
                 walls[n].append(bench.run())
                 cpus[n].append(bench.cpu_time)
+            bar.advance()
         for bench in benches.values():
             assert (bench.codes == 0).all(), "the benchmark flight left the limits"
         for n in BATCH_SIZES:
@@ -293,9 +309,13 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 rows.append((label, value, "-", "-"))
         rows.append(("numba threads (threading layer)", f"{numba.get_num_threads()} ({numba.threading_layer()})", "-", "-"))
+    except BaseException:
+        bar.close(ok=False)
+        raise
     finally:
         if cache_dir is not None:
             shutil.rmtree(cache_dir, ignore_errors=True)
+    bar.close()
 
     print(f"## Core speed{' (--quick)' if args.quick else ''}\n")
     load = ", load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()) if hasattr(os, "getloadavg") else ""

@@ -27,6 +27,8 @@ class Row:
     ratio: float | None
     requirement: str
     passed: bool | None
+    #: the pass cell when ``passed`` is None: "-" for a figure only reported, or why it is not judged
+    unjudged: str = "-"
 
 
 def _rate(fn, steps: int) -> tuple[float, float]:
@@ -99,12 +101,13 @@ def sync_vector_runner(num_envs: int):
     return run
 
 
-def interleaved(runners: dict, steps: dict, scale: dict, rounds: int) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+def interleaved(runners: dict, steps: dict, scale: dict, rounds: int, bar=None) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """Rates (per second, times ``scale``) of each runner over ``rounds`` rounds; within a round
     the runners run one after the other, so a ratio of two of them is taken over seconds, not
     minutes (the machine's speed drifts by up to 2x from one minute to the next).  Also the
     median CPU time per unit of ``scale`` (ns, all threads), which the host's stealing of CPU
-    time from this VM inflates less than the wall time."""
+    time from this VM inflates less than the wall time.  ``bar`` (a :class:`train.progress.Progress`)
+    advances by one a round."""
     rates: dict[str, list[float]] = {k: [] for k in runners}
     cpu: dict[str, list[float]] = {k: [] for k in runners}
     for _ in range(rounds):
@@ -112,6 +115,8 @@ def interleaved(runners: dict, steps: dict, scale: dict, rounds: int) -> tuple[d
             rate, cpu_per_call = _rate(run, steps[k])
             rates[k].append(rate * scale[k])
             cpu[k].append(cpu_per_call / scale[k] * 1e9)
+        if bar is not None:
+            bar.advance()
     return {k: np.array(v) for k, v in rates.items()}, {k: float(np.median(v)) for k, v in cpu.items()}
 
 
@@ -137,21 +142,30 @@ def ppo_rate(adapter: bool, num_envs: int, timesteps: int, repeats: int) -> floa
 
 
 def run_env_benchmarks(quick: bool = False) -> list[Row]:
+    from train.progress import progress
+
     rounds = 3 if quick else 9
+    with progress("quadflc bench: env throughput", total=2 * rounds + 2, unit="measurements") as bar:
+        return _env_rows(quick, rounds, bar)
+
+
+def _env_rows(quick: bool, rounds: int, bar) -> list[Row]:
     rows: list[Row] = []
+    bar.describe("single env against CartPole-v1")
     single, _ = interleaved({"quad": single_env_runner("QuadFLC-v0"), "cart": single_env_runner("CartPole-v1")},
                          steps={"quad": 1000 if quick else 3000, "cart": 1000 if quick else 3000},
-                         scale={"quad": 1, "cart": 1}, rounds=rounds)
+                         scale={"quad": 1, "cart": 1}, rounds=rounds, bar=bar)
     quad, cart, ratio = np.median(single["quad"]), np.median(single["cart"]), np.median(single["quad"] / single["cart"])
     rows.append(Row(f"single env, gym.make, random actions, median of {rounds} rounds {_spread(single['quad'])}", quad,
                     "steps/s", f"CartPole-v1: {cart:,.0f} steps/s", ratio, ">= 0.5x CartPole", ratio >= 0.5))
     n_big = 1024 if quick else 4096
+    bar.describe(f"native vector env (N = {n_big}) against SyncVectorEnv(16)")
     vec, cpu = interleaved({"sync": sync_vector_runner(16), "random": native_vector_runner(n_big, True),
                        "zero": native_vector_runner(n_big, False),
                        "extended": native_vector_runner(n_big, True, observation="extended")},
                       steps={"sync": 100 if quick else 300, "random": 20 if quick else 80, "zero": 20 if quick else 80,
                              "extended": 20 if quick else 80},
-                      scale={"sync": 16, "random": n_big, "zero": n_big, "extended": n_big}, rounds=rounds)
+                      scale={"sync": 16, "random": n_big, "zero": n_big, "extended": n_big}, rounds=rounds, bar=bar)
     sync = np.median(vec["sync"])
     for key, what in (("random", "random actions (episodes end and reset often)"), ("zero", "zero action (the paper FLC)")):
         native, ratio = np.median(vec[key]), np.median(vec[key] / vec["sync"])
@@ -160,7 +174,7 @@ def run_env_benchmarks(quick: bool = False) -> list[Row]:
                         f"SyncVectorEnv x16 (random actions): {sync:,.0f} env-steps/s, {cpu['sync']:,.0f} ns of CPU per env-step",
                         ratio,
                         ">= 100x SyncVectorEnv(16) and >= 3M env-steps/s",
-                        None if quick else bool(ratio >= 100 and native >= 3e6)))
+                        None if quick else bool(ratio >= 100 and native >= 3e6), f"not judged (--quick: N = {n_big})"))
     ext = np.median(vec["extended"])
     rows.append(Row(f"native vector env, N = {n_big}, random actions, observation='extended', median of {rounds} rounds "
                     f"{_spread(vec['extended'])}; {cpu['extended']:,.0f} ns of CPU per env-step", ext, "env-steps/s",
@@ -168,8 +182,12 @@ def run_env_benchmarks(quick: bool = False) -> list[Row]:
                     "(reported: CPU per env-step against the paper observation)", None))
     n_ppo = 16
     ts = n_ppo * 128 * (1 if quick else 4)
+    bar.describe("SB3 PPO with the native adapter")
     fast = ppo_rate(True, n_ppo, ts, 2 if quick else 3)
+    bar.advance()
+    bar.describe("SB3 PPO with DummyVecEnv")
     slow = ppo_rate(False, n_ppo, ts, 2 if quick else 3)
+    bar.advance()
     rows.append(Row(f"SB3 PPO training, {n_ppo} envs, adapter", fast, "env-steps/s", f"DummyVecEnv: {slow:,.0f} env-steps/s",
                     fast / slow, "(reported)", None))
     return rows
@@ -178,7 +196,7 @@ def run_env_benchmarks(quick: bool = False) -> list[Row]:
 def markdown(rows: list[Row]) -> str:
     lines = ["| benchmark | value | reference (same run) | ratio | requirement | pass |", "|---|---|---|---|---|---|"]
     for r in rows:
-        ratio = "" if r.ratio is None else f"{r.ratio:,.2f}x"
-        passed = "" if r.passed is None else ("PASS" if r.passed else "FAIL")
+        ratio = "-" if r.ratio is None else f"{r.ratio:,.2f}x"
+        passed = r.unjudged if r.passed is None else ("PASS" if r.passed else "FAIL")
         lines.append(f"| {r.name} | {r.value:,.0f} {r.unit} | {r.reference} | {ratio} | {r.requirement} | {passed} |")
     return "\n".join(lines)

@@ -17,7 +17,6 @@ import json
 from pathlib import Path
 
 import click
-from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from quad_env.requirements import check_requirements
@@ -44,6 +43,7 @@ from quadflc.common import (
     write_rows_csv,
     writing_to,
 )
+from train.progress import progress
 
 #: the scenarios ``quadflc paper`` flies: the registry's, in the paper's order (Section 5)
 PAPER_RUN = tuple(PAPER_SCENARIOS)
@@ -208,19 +208,16 @@ def paper_command(out_dir: Path, params: str, dt: float) -> None:
     note_compiling()
     results: dict[str, dict] = {}
     checks = []
-    columns = (SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-               TimeElapsedColumn())
-    with Progress(*columns, console=err_console, transient=True) as progress:
-        task = progress.add_task("flying", total=len(PAPER_RUN))
+    with progress("quadflc paper", total=len(PAPER_RUN), unit="scenarios", transient=True) as bar:
         for scenario in PAPER_RUN:
-            progress.update(task, description=f"flying {scenario}")
+            bar.describe(f"flying {scenario}")
             log = fly(scenario, ctrl, params, dt)
-            progress.update(task, description=f"plotting {scenario}")
+            bar.describe(f"plotting {scenario}")
             with writing_to("--out", out_dir):
                 plot_flight(log, out_dir / f"{scenario}.png", title=f"{scenario}: FLC, paper gains (params {params}, dt {dt:g} s)")
             results[scenario] = log.metrics
             checks += check_requirements(log)
-            progress.advance(task)
+            bar.advance()
     console.print(scenarios_metrics_table(results, f"Paper scenarios: FLC (paper gains), params {params}, dt {dt:g} s"))
     console.print(requirements_table(checks, "Requirements (docs/fidelity.md, 'What the project measured'; RMSE above is over the whole flight)"))
     meta = {"controller": ctrl.name, "gains": ctrl.gains.name, "params": params, "dt": dt}

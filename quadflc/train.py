@@ -31,7 +31,7 @@ MODES = ("gains", "residual", "direct", "rates")
 @click.option("--hyperparams", "hyperparams_file", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
               metavar="FILE", help="Hyperparameter file keyed by mode (default train/hyperparams/ppo.yml; e.g. a sweep's "
                                    "best_hyperparams.yml).")
-@click.option("--no-progress", is_flag=True, help="No progress bar.")
+@click.option("--no-progress", is_flag=True, help="No progress (a bar on a terminal, else a line every 10 % and 30 s, on stderr).")
 def train_command(mode: str | None, timesteps: int | None, num_envs: int | None, seed: int, run_dir: Path | None,
                   resume_dir: Path | None, eval_freq: int, eval_episodes: int, checkpoint_freq: int, keep_checkpoints: int,
                   env_kwargs: str, hyperparams_file: Path | None, no_progress: bool) -> None:

@@ -5,4 +5,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 venv="${QUADFLC_VENV:-.venv}"
+echo "demo: flying the four paper scenarios with the FLC (quadflc paper $*)" >&2
 "$venv/bin/quadflc" paper "$@"

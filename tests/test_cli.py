@@ -373,6 +373,23 @@ def test_bench_quick_prints_both_tables():
     assert "batched FLC + RK4 env step (core), N = 4096" in out
     assert "single env, gym.make, random actions" in out and "CartPole-v1" in out
     assert "Traceback" not in result.stderr
+    rows = [line for line in out.splitlines() if line.startswith("| ") and not line.startswith("|---")]
+    assert rows and all(cell.strip() for row in rows for cell in row.split("|")[1:-1])  # no empty cell
+    assert "not judged (--quick: N = 1024)" in out
+    # its progress, on stderr (not a terminal: lines)
+    for table in ("core speed", "env throughput"):
+        assert f"quadflc bench: {table}: started" in result.stderr and f"quadflc bench: {table}: done" in result.stderr
+
+
+def test_bench_tables_leave_no_cell_empty():
+    from quadflc.bench_env import Row, markdown
+
+    rows = [Row("reported", 1.0, "steps/s", "ref", None, "(reported)", None),
+            Row("quick", 2.0, "steps/s", "ref", 2.0, ">= 1x", None, "not judged (--quick: N = 1024)"),
+            Row("judged", 3.0, "steps/s", "ref", 3.0, ">= 1x", True)]
+    lines = markdown(rows).splitlines()[2:]
+    assert [line.split("|")[-2].strip() for line in lines] == ["-", "not judged (--quick: N = 1024)", "PASS"]
+    assert all(cell.strip() for line in lines for cell in line.split("|")[1:-1])
 
 
 @pytest.mark.slow
@@ -380,6 +397,10 @@ def test_paper_writes_figures_and_metrics(tmp_path):
     out = tmp_path / "results"
     result = run_cli("paper", "--out", str(out))
     assert result.returncode == 0, result.stderr
+    # its progress, on stderr (not a terminal: a line at the start, per scenario and at the end)
+    progress = [line for line in result.stderr.splitlines() if line.startswith("quadflc paper: ")]
+    assert progress[0] == "quadflc paper: started (4 scenarios)" and progress[-1].startswith("quadflc paper: done, 4 scenarios in ")
+    assert [line.split(": ")[1].split(" (")[0] for line in progress[1:-1]] == ["25 %", "50 %", "75 %", "100 %"]
     for name in ("paper-step", "paper-helix", "paper-ellipse", "paper-ellipse-disturbed"):
         assert name in result.stdout
         assert (out / f"{name}.png").read_bytes()[:8] == PNG_SIGNATURE

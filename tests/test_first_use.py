@@ -56,3 +56,47 @@ def test_the_cli_shows_the_library_notice_once_on_its_console(tmp_path):
     out = _run(code, str(tmp_path / "numba"))
     assert out.stderr.count(NOTICE_START) == 1, out.stderr
     assert "compiling the core (first run only)" not in out.stderr
+
+
+WARM_UP_TWO_KERNELS = """
+import sys
+import numpy as np
+from quad_env.core import all_finite, clip_action
+from quad_env.warmup import warm_up
+def tiny():
+    all_finite(np.zeros(3))
+    clip_action(np.zeros((1, 2)), 0, 0)
+warm_up([("tiny", "two small kernels", tiny)], report=lambda line: print(line, file=sys.stderr))
+print("flown")
+"""
+
+
+def test_the_warm_up_compiles_without_the_hint_to_run_the_warm_up(tmp_path):
+    cold = _run(WARM_UP_TWO_KERNELS, str(tmp_path / "numba"))
+    assert "quad_env.warmup: compiling the core into" in cold.stderr and "quad_env.warmup: tiny (two small kernels)" in cold.stderr
+    assert NOTICE_START not in cold.stderr and "compiles them all ahead" not in cold.stderr, cold.stderr
+
+
+def test_setup_says_what_it_installs_before_pip_runs(tmp_path):
+    """scripts/setup.sh (which demo.sh and test.sh run first) names the packages before the quiet
+    pip starts.  Run here against a stand-in venv whose pip only records its arguments."""
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    venv = tmp_path / "venv"
+    (venv / "bin").mkdir(parents=True)
+    log = tmp_path / "pip.log"
+    python = venv / "bin" / "python"
+    python.write_text(f'#!/usr/bin/env bash\nif [ "$1 $2" = "-m pip" ]; then echo "pip $*" >> {log}; echo "(pip ran)" >&2; exit 0; fi\n'
+                      f'exec {sys.executable} "$@"\n')
+    python.chmod(0o755)
+    env = dict(os.environ, QUADFLC_VENV=str(venv), QUADFLC_NO_WARMUP="1")
+    out = subprocess.run(["bash", str(repo / "scripts" / "setup.sh"), "dev"], cwd=repo, env=env, capture_output=True, text=True,
+                         timeout=120, check=False)
+    assert out.returncode == 0, out.stderr
+    lines = out.stderr.splitlines()
+    install = next(i for i, line in enumerate(lines) if line.startswith("setup: installing quadflc[dev,zoo]"))
+    assert lines[install + 1] == "(pip ran)" and lines.index("setup: upgrading pip in " + str(venv)) < install
+    for package in ("numpy", "numba", "gymnasium", "torch", "stable-baselines3", "pytest", "rl-zoo3"):
+        assert package in lines[install]
+    assert "--quiet -c constraints-cpu.txt -e .[dev,zoo]" in log.read_text()

@@ -202,6 +202,7 @@ def test_ppo_sweep_interrupted_resumes_and_writes_its_table_and_best_config(tmp_
     done = subprocess.run(sweep_command(config, storage, "--resume"), cwd=tmp_path, env=child_env(), capture_output=True,
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
+    assert "sweep tiny-ppo: started (4 trials)" in first_log.read_text()  # its progress (not a terminal: lines)
     rows = read_csv(experiment / "results.csv")
     assert len(rows) == 4
     assert all(r["status"] == "done" and int(r["env_steps"]) == 8192 for r in rows), rows

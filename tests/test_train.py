@@ -83,6 +83,16 @@ def test_a_run_with_the_extended_observation_records_it_and_its_wall_times(tmp_p
         policy.for_env(QuadFLCEnv(control="rates", decimation=2))
 
 
+def test_a_run_away_from_a_terminal_logs_its_progress(tmp_path, capsys):
+    config = TrainConfig(**{**tiny_config(tmp_path, total=512, eval_episodes=0).__dict__, "progress_bar": True})
+    train(config)
+    err = capsys.readouterr().err.splitlines()
+    run = f"training gains ({config.run_dir})"
+    assert err[0] == f"{run}: started (512 env steps)" and err[-1].startswith(f"{run}: done, 512 env steps in ")
+    percents = [int(line.split(": ")[1].split(" %")[0]) for line in err[1:-1]]
+    assert [p // 10 for p in percents] == list(range(1, 11))  # a line per 10 % (steps of 4 envs: 41 %, ...)
+
+
 @pytest.mark.parametrize("eval_episodes, ppo_kwargs", [(0, None), (2, None), (0, {"learning_rate": {"linear": [1e-3, 0.0]}}),
                                                       (2, {"policy_kwargs": {"anchored_entries": [0, 1, 2]}})])
 def test_resume_after_a_crash_inside_a_checkpoint_save_matches_the_uninterrupted_run(tmp_path, monkeypatch, eval_episodes, ppo_kwargs):

@@ -63,6 +63,7 @@ from train.evaluate import Contender, Episode, episode_set, evaluate, summarize
 from train.features import raw_adapter, wrap_train_env
 from train.models import PPOPolicy, atomic_write_bytes, library_versions, obs_stats, save_model
 from train.policies import AnchoredMlpPolicy, sync_anchor
+from train.progress import progress
 
 CHECKPOINT_DIR = "checkpoints"
 CHECKPOINT_FORMAT = 1
@@ -180,6 +181,26 @@ class TrainingCallback(BaseCallback):
                        vec_normalize=self.model.get_vec_normalize_env(), seed=self.config.seed, evaluation=row,
                        wall_time_s=self.elapsed())
         return row
+
+
+class ProgressCallback(BaseCallback):
+    """The run's progress in env steps (:mod:`train.progress`: a bar on a terminal, a line every
+    10 % and every 30 s elsewhere), from the steps a resumed run had done to its total budget."""
+
+    def __init__(self, description: str, total: int) -> None:
+        super().__init__()
+        self.bar = progress(description, total, unit="env steps")
+
+    def _on_training_start(self) -> None:
+        self.bar.update(completed=self.model.num_timesteps)
+        self.bar.start()
+
+    def _on_step(self) -> bool:
+        self.bar.update(completed=self.model.num_timesteps)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
 
 
 class ZeroPolicy:
@@ -481,15 +502,19 @@ def _learn(model: PPO, config: TrainConfig, hp: dict[str, Any], callback: Traini
     run_dir = config.run_dir
     t0 = time.perf_counter()
     final = run_dir / "model.zip"
+    bar = ProgressCallback(f"training {config.mode} ({run_dir})", int(hp["total_timesteps"])) if config.progress_bar else None
     try:
         if steps > 0:
-            model.learn(steps, callback=callback, reset_num_timesteps=reset, progress_bar=config.progress_bar,
+            model.learn(steps, callback=[callback] + ([bar] if bar is not None else []), reset_num_timesteps=reset,
                         tb_log_name="ppo")
     except KeyboardInterrupt:
         save_model(model, final, mode=config.mode, env_kwargs=hp["env"], vec_normalize=model.get_vec_normalize_env(),
                    seed=config.seed, interrupted=True)
         update_last_session(run_dir, wall_time_s=time.perf_counter() - t0, interrupted_at=int(model.num_timesteps))
         raise TrainingInterrupted(final) from None
+    finally:
+        if bar is not None:
+            bar.bar.close(ok=False)  # (a run that ended normally closed it already)
     evaluation = callback.run_evaluation() if config.eval_episodes and steps > 0 else None
     save_model(model, final, mode=config.mode, env_kwargs=hp["env"], vec_normalize=model.get_vec_normalize_env(),
                seed=config.seed, evaluation=evaluation, wall_time_s=callback.elapsed())

@@ -442,9 +442,12 @@ def run_sweep(spec: SweepSpec, storage: Path | str = "runs/sweeps", address: str
               num_cpus: int | None = None, verbose: int = 1) -> SweepResult:
     """Run (or with ``resume``, continue with ``Tuner.restore``) the sweep ``spec`` on Ray (the running
     one; else ``ray.init(address=address, num_cpus=num_cpus)``: a local Ray by default) and write its
-    ranked table and best configuration into the experiment directory."""
+    ranked table and best configuration into the experiment directory.  Its progress in finished
+    trials goes to stderr (:mod:`train.sweep_progress`)."""
     import ray
     from ray import tune
+
+    from train.sweep_progress import SweepProgress
 
     if not ray.is_initialized():
         ray.init(address=address, num_cpus=num_cpus)
@@ -463,6 +466,7 @@ def run_sweep(spec: SweepSpec, storage: Path | str = "runs/sweeps", address: str
             tune_config=tune.TuneConfig(metric=METRIC, mode="min", search_alg=_searcher(spec), scheduler=_scheduler(spec),
                                         num_samples=spec.num_samples, reuse_actors=False),
             run_config=tune.RunConfig(name=spec.name, storage_path=str(storage), verbose=verbose,
+                                      callbacks=[SweepProgress(spec.name, spec.num_samples)],  # (restored with the sweep)
                                       checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
                                       failure_config=tune.FailureConfig(max_failures=spec.max_failures)))
     grid = tuner.fit()
