@@ -95,14 +95,28 @@ class Disturbance:
         return evaluate_terms(self.terms(), times)
 
     def active_window(self) -> tuple[float, float] | None:
-        """The time span where the disturbance is non-negligible (for shading figures)."""
-        lo, hi = math.inf, -math.inf
+        """The time span from the first to the last moment the disturbance is non-negligible (the
+        hull of :meth:`active_windows`)."""
+        windows = self.active_windows()
+        return (windows[0][0], windows[-1][1]) if windows else None
+
+    def active_windows(self) -> list[tuple[float, float]]:
+        """The separate time spans where the disturbance is non-negligible, in order (for shading
+        figures): a Gaussian term within 3 widths of its centre, a box term between its ends;
+        spans that overlap or touch are one."""
+        spans = []
         for term in self.terms():
             if term[0] == KIND_GAUSSIAN:
-                lo, hi = min(lo, term[3] - 3 * term[4]), max(hi, term[3] + 3 * term[4])
+                spans.append((max(term[3] - 3 * term[4], term[1]), min(term[3] + 3 * term[4], term[2])))
             elif term[0] == KIND_BOX:
-                lo, hi = min(lo, term[1]), max(hi, term[2])
-        return None if lo > hi else (lo, hi)
+                spans.append((float(term[1]), float(term[2])))
+        merged: list[tuple[float, float]] = []
+        for lo, hi in sorted(s for s in spans if s[0] < s[1]):
+            if merged and lo <= merged[-1][1]:
+                merged[-1] = (merged[-1][0], max(merged[-1][1], hi))
+            else:
+                merged.append((float(lo), float(hi)))
+        return merged
 
 
 def evaluate_terms(terms: np.ndarray, t: np.ndarray) -> np.ndarray:

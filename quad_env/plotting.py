@@ -63,11 +63,32 @@ def _view_end(log: FlightLog) -> float:
     return float(min(log.t[-1], log.diverged_at + max(1.0, 0.25 * log.diverged_at)))
 
 
+def disturbance_spans(log: FlightLog) -> list[tuple[float, float]]:
+    """The separate spans of the flight where its disturbance acts, clipped to the flight (a gust
+    centred at 0.5 s acts from t = 0, not from -1 s); a log without ``disturbance_windows`` gives
+    its single ``disturbance_window``."""
+    windows = log.disturbance_windows or ((log.disturbance_window,) if log.disturbance_window is not None else ())
+    t0, t1 = float(log.t[0]), float(log.t[-1])
+    return [(max(lo, t0), min(hi, t1)) for lo, hi in windows if lo < t1 and hi > t0]
+
+
+def _seconds(t: float) -> str:
+    return f"{t:.1f}".removesuffix(".0")
+
+
+def disturbance_label(log: FlightLog, most: int = 3) -> str | None:
+    """``"27-33 s"``, ``"0-2.1, 4-6.5 s"``, ``"1-2, 3-4, 5-6 s (+2 more)"``; None without a disturbance."""
+    spans = disturbance_spans(log)
+    if not spans:
+        return None
+    text = ", ".join(f"{_seconds(lo)}-{_seconds(hi)}" for lo, hi in spans[:most]) + " s"
+    return text + (f" (+{len(spans) - most} more)" if len(spans) > most else "")
+
+
 def _mark_time_axis(ax, log: FlightLog, t_end: float | None = None) -> None:
-    """Shade the disturbance window and mark the divergence time on a time axis."""
-    if log.disturbance_window is not None:
-        lo, hi = log.disturbance_window
-        ax.axvspan(max(lo, log.t[0]), min(hi, log.t[-1]), color=DISTURBANCE, alpha=0.13, lw=0, zorder=0)
+    """Shade the disturbance's spans and mark the divergence time on a time axis."""
+    for lo, hi in disturbance_spans(log):
+        ax.axvspan(lo, hi, color=DISTURBANCE, alpha=0.13, lw=0, zorder=0)
     if log.diverged_at is not None:
         ax.axvline(log.diverged_at, color=DIVERGED, ls="--", lw=1.2, zorder=5)
     ax.set_xlim(log.t[0], log.t[-1] if t_end is None else t_end)
@@ -124,9 +145,9 @@ def _metrics_text(log: FlightLog) -> str:
         worst = max(settling, key=lambda v: math.inf if v is None or not math.isfinite(v) else v)
         text = "not settled" if worst is None or not math.isfinite(worst) else f"{worst:.2f} s"
         lines.append(f"settling     {text} (2 % band, slowest axis)")
-    if log.disturbance_window is not None:
-        lo, hi = log.disturbance_window
-        lines.append(f"disturbance  {lo:.0f}-{hi:.0f} s")
+    label = disturbance_label(log)
+    if label is not None:
+        lines.append(f"disturbance  {label}")
     lines.append("diverged     " + ("no" if log.diverged_at is None else f"at t = {log.diverged_at:.2f} s"))
     if log.diverged_at is not None:
         lines.append(f"(time axes end at {_view_end(log):.2f} s of {log.t[-1]:.0f} s)")
@@ -165,7 +186,7 @@ def _is_setpoint(reference: np.ndarray) -> bool:
 
 def _legend_handles(log: FlightLog, base: list) -> list:
     handles = list(base)
-    if log.disturbance_window is not None:
+    if disturbance_spans(log):
         handles.append(Patch(color=DISTURBANCE, alpha=0.25, label="disturbance window"))
     if log.diverged_at is not None:
         handles.append(Line2D([], [], color=DIVERGED, ls="--", lw=1.2, label=f"diverged (t = {log.diverged_at:.2f} s)"))
@@ -250,9 +271,12 @@ def plot_flight(log: FlightLog, path=None, title: str | None = None) -> Figure:
     if not setpoint:
         ax3.plot(ref[:, 0], ref[:, 1], ref[:, 2], color=REFERENCE, ls="--", lw=1.3, label="reference")
     ax3.plot(st[:, 6], st[:, 8], st[:, 10], color=ACTUAL, lw=1.4, label="flown")
-    if log.disturbance_window is not None:
-        lo, hi = log.disturbance_window
-        win = (t >= lo) & (t <= hi) & ok
+    spans = disturbance_spans(log)
+    if spans:
+        win = np.zeros(len(t), dtype=bool)
+        for lo, hi in spans:
+            win |= (t >= lo) & (t <= hi)
+        win &= ok
         if win.any():
             ax3.plot(st[win, 6], st[win, 8], st[win, 10], color=DISTURBANCE, lw=2.6, label="flown during disturbance")
     if ok.any():
@@ -353,7 +377,7 @@ def plot_comparison(logs: Mapping[str, FlightLog], path=None, title: str | None 
     else:
         handles.append(Line2D([], [], color="0.35", ls="--", lw=1.3, label="reference"))
     handles.append(Line2D([], [], color="green", marker="o", ls="none", markersize=6, label="start"))
-    if first.disturbance_window is not None:
+    if disturbance_spans(first):
         handles.append(Patch(color=DISTURBANCE, alpha=0.25, label="disturbance window"))
     fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.955), ncol=min(len(handles), 4), fontsize=9,
                frameon=False)

@@ -56,7 +56,9 @@ class FlightLog:
     (x_d, y_d, z_d, psi_d), ``reference_rate`` (T+1, 4), ``U`` (T, 4) commanded,
     ``U_applied`` (T+1, 4) after the rotor lag, ``desired_angles`` (T, 2) = (phi_d, theta_d),
     ``disturbance`` (T+1, 6); ``hover_thrust`` (N, a force) is the controller's U_hover, the origin of
-    the effort metric.  After a divergence the remaining rows are NaN."""
+    the effort metric.  ``disturbance_windows`` are the separate spans where the disturbance acts
+    (:meth:`quad_env.disturbance.Disturbance.active_windows`), ``disturbance_window`` their hull.
+    After a divergence the remaining rows are NaN."""
 
     scenario: str
     controller: str
@@ -73,6 +75,7 @@ class FlightLog:
     disturbance_window: tuple[float, float] | None
     hover_thrust: float
     metrics: dict = field(default_factory=dict)
+    disturbance_windows: tuple[tuple[float, float], ...] = ()
 
     @property
     def diverged(self) -> bool:
@@ -227,6 +230,7 @@ def simulate(
         reference=refs[:, :4], reference_rate=refs[:, 4:], U=u_log, U_applied=states[:, 12:],
         desired_angles=ang, disturbance=sc.disturbance(t), diverged_at=None if div_k < 0 else float(t[div_k]),
         disturbance_window=sc.disturbance.active_window(), hover_thrust=float(u_hover[0]),
+        disturbance_windows=tuple(sc.disturbance.active_windows()),
     )
     setpoint = isinstance(sc.trajectory, SineSum) and not np.any(sc.trajectory.coefficients[:, 1:])
     log.metrics = compute_metrics(log, metrics_from, setpoint)

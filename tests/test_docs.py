@@ -16,7 +16,7 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 README = REPO_ROOT / "README.md"
 README_MAX_CHARS = 15_000
 #: directories that are not the project's own files (environments, caches, generated output)
-NOT_THE_PROJECT = {".git", ".venv", "venv", "build", "dist", "runs", "out", "results", "__pycache__", ".pytest_cache",
+NOT_THE_PROJECT = {".git", ".venv", "venv", "build", "dist", "runs", "out", "results", "logs", "__pycache__", ".pytest_cache",
                    ".ruff_cache", ".hypothesis", "node_modules"}
 #: words that narrate how the code got here (that is git log's job)
 HISTORY = re.compile(r"\bsessions?\b|tried and dropped|earlier version", re.IGNORECASE)

@@ -1,13 +1,17 @@
-"""The env's rgb_array renderer (quad_env.envs.render): frames of the right shape that follow the
-flight, drawn without matplotlib."""
+"""The env's renderer (quad_env.envs.render): rgb_array frames of the right shape that follow the
+flight, drawn without matplotlib, and recorded by gymnasium's RecordVideo with the [video]
+extra; human mode warns where no window can open."""
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from quad_env.envs.env import QuadFLCEnv
 from quad_env.envs.render import PATH, FlightRenderer, view_basis
@@ -78,3 +82,58 @@ def test_rendering_does_not_load_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO_ROOT, timeout=600)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+HUMAN_WITHOUT_DISPLAY = """
+import json, warnings
+import numpy as np
+import pytest
+from quad_env.envs.env import QuadFLCEnv
+env = QuadFLCEnv(scenario="paper-step", render_mode="human")
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.zeros(6))
+env.close()
+print(json.dumps([str(w.message) for w in caught if issubclass(w.category, UserWarning)]))
+"""
+
+
+def test_human_rendering_without_a_display_warns_once():
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["MPLBACKEND"] = "agg"  # (what matplotlib picks where there is no display)
+    out = subprocess.run([sys.executable, "-c", HUMAN_WITHOUT_DISPLAY], capture_output=True, text=True, cwd=REPO_ROOT, env=env,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr
+    messages = json.loads(out.stdout.strip().splitlines()[-1])
+    assert len(messages) == 1 and "render_mode='human'" in messages[0] and "'agg'" in messages[0] and "nothing is shown" in messages[0]
+
+
+def test_record_video_writes_the_env_frames_with_the_video_extra(tmp_path):
+    pytest.importorskip("moviepy", reason="the [video] extra (pip install -e '.[video]')")
+    import gymnasium as gym
+    from gymnasium.wrappers import RecordVideo
+
+    import quad_env
+    from quad_env.trajectory import Setpoint
+
+    point = np.zeros(12)
+    point[10] = 1.0
+    scenario = quad_env.Scenario("short hover", Setpoint(0.5, 0.0, 1.0, 0.0), point, duration=0.5)
+    env = RecordVideo(gym.make("QuadFLC-v0", scenario=scenario, render_mode="rgb_array"), str(tmp_path / "videos"), episode_trigger=lambda e: True,
+                      disable_logger=True)
+    env.reset(seed=0)
+    done = False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(np.zeros(6))
+        done = terminated or truncated
+    env.close()
+    videos = list((tmp_path / "videos").glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 1000
+
+
+def test_the_video_extra_brings_moviepy():
+    import re
+
+    assert re.search(r'^video = \[\s*"moviepy', (REPO_ROOT / "pyproject.toml").read_text(), re.MULTILINE)

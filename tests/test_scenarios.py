@@ -312,3 +312,32 @@ def test_simulate_argument_checks():
         simulate("paper-step", FLCCascade(), params="papr")
     log = simulate("paper-step", FLCCascade(), dt=0.005, duration=1.0)
     assert log.t.shape == (201,) and log.U.shape == (200, 4)
+
+
+def test_separate_disturbances_are_separate_spans_in_the_figures():
+    # two gusts, at 0.5 s and 10 s: two spans, the first from t = 0 (not "-1-11 s", their hull from before the flight)
+    from quad_env import Scenario
+    from quad_env.disturbance import GaussianPulse
+    from quad_env.envs.recording import FlightRecorder
+    from quad_env.envs.vector import QuadFLCVectorEnv
+    from quad_env.plotting import _metrics_text, disturbance_label, disturbance_spans
+    from quad_env.trajectory import Setpoint
+
+    gusts = GaussianPulse(0.3, center=0.5, width=0.5, rows=("x",)) + GaussianPulse(0.3, center=10.0, width=0.3, rows=("y",))
+    assert gusts.active_windows() == [(-1.0, 2.0), pytest.approx((9.1, 10.9))]
+    assert gusts.active_window() == (-1.0, pytest.approx(10.9))
+    point = np.zeros(12)
+    point[10] = 1.0
+    scenario = Scenario("two gusts", Setpoint(0.0, 0.0, 1.0, 0.0), point, gusts, duration=20.0)
+    log = simulate(scenario, FLCCascade())
+    assert disturbance_spans(log) == [(0.0, 2.0), pytest.approx((9.1, 10.9))]
+    assert disturbance_label(log) == "0-2, 9.1-10.9 s" and "disturbance  0-2, 9.1-10.9 s" in _metrics_text(log)
+    # the env's recorded flights carry the same spans
+    venv = FlightRecorder(QuadFLCVectorEnv(num_envs=1, scenario=scenario), controller="flc")
+    venv.reset(seed=0)
+    while not venv.flights:
+        venv.step(np.zeros((1, 6)))
+    assert venv.flights[0].disturbance_windows == log.disturbance_windows
+    many = sum((GaussianPulse(0.1, center=c, width=0.1) for c in (1.0, 3.0, 5.0, 7.0, 9.0)), GaussianPulse(0.1, center=11.0, width=0.1))
+    log = simulate(Scenario("many", Setpoint(0.0, 0.0, 1.0, 0.0), point, many, duration=12.0), FLCCascade())
+    assert disturbance_label(log) == "0.7-1.3, 2.7-3.3, 4.7-5.3 s (+3 more)"

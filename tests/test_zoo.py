@@ -122,6 +122,14 @@ def test_the_zoo_trains_and_its_model_is_scored(tmp_path):
     assert "model.zip" in described
 
 
+def test_git_ignores_the_zoos_run_folders():
+    # python -m rl_zoo3.train writes its runs under logs/ by default (--log-folder)
+    if not (REPO / ".git").exists():
+        pytest.skip("not a git checkout")
+    out = subprocess.run(["git", "check-ignore", "-q", "logs/ppo/QuadFLC-v0_1/QuadFLC-v0.zip"], cwd=REPO, check=False)
+    assert out.returncode == 0, "logs/ (rl-zoo3's run folders) is not in .gitignore"
+
+
 def test_compare_refuses_a_model_given_for_another_mode(tmp_path):
     from click.testing import CliRunner
 

@@ -135,6 +135,7 @@ class _Recording:
             desired_angles=trace[:, 20:22], disturbance=disturbance(t),
             diverged_at=float(t[-1]) if left else None,
             disturbance_window=disturbance.active_window(), hover_thrust=float(config.u_hover[0]),
+            disturbance_windows=tuple(disturbance.active_windows()),
         )
 
 

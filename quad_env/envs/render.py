@@ -5,13 +5,15 @@ across, so a flat or thin path stays visible) seen from ``ELEVATION_DEG`` / ``AZ
 the box's edges with the range of each axis, the reference path (grey), the path flown so far
 (blue), the reference now (red dot) and the vehicle as its two arms (the front arm red) and its
 thrust axis (green).  No matplotlib per frame: a frame costs a few milliseconds, so a recorder
-such as gymnasium's ``RecordVideo`` can keep up with the env.  ``human`` mode shows the same
-frames in a matplotlib window.
+such as gymnasium's ``RecordVideo`` can keep up with the env (it needs moviepy: ``pip install -e
+".[video]"``).  ``human`` mode shows the same frames in a matplotlib window; where matplotlib
+cannot open one (no display), it warns once and shows nothing.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
@@ -185,10 +187,21 @@ class FlightRenderer:
             x += 40 + int(d.textlength(label, font=self._small))
 
     def _show(self, frame: np.ndarray) -> None:
+        import matplotlib
         import matplotlib.pyplot as plt
 
+        if self._window is False:  # (no display: warned once, nothing to show)
+            return
         if self._window is None:
             fig = plt.figure(figsize=(self.width / 100, self.height / 100), dpi=100)
+            if getattr(fig.canvas, "required_interactive_framework", None) is None:
+                plt.close(fig)
+                self._window = False
+                warnings.warn(f"render_mode='human' shows the frames in a matplotlib window, but matplotlib's backend "
+                              f"{matplotlib.get_backend()!r} cannot open one (no display here, or MPLBACKEND says so): "
+                              "nothing is shown. Use render_mode='rgb_array' (gymnasium's RecordVideo writes the "
+                              "frames to a video), or run where a display is.", UserWarning, stacklevel=4)
+                return
             ax = fig.add_axes([0, 0, 1, 1])
             ax.axis("off")
             self._window = (fig, ax.imshow(frame))
@@ -197,7 +210,7 @@ class FlightRenderer:
         plt.pause(0.001)
 
     def close(self) -> None:
-        if self._window is not None:
+        if self._window:
             import matplotlib.pyplot as plt
 
             plt.close(self._window[0])
