@@ -150,7 +150,7 @@ class QuadFLCEnv(gym.Env):
     | ``thrust_floor`` | float | 0.5 | floor on U1 in the Eq. 5 inversion, fraction of m g |
     | ``tilt_limit_deg`` | float or None | None | clips the FLC's desired roll and pitch (deg, in (0, 90]; None: the paper, no clip) |
     | ``observation`` | str, ObservationFeatures or dict | ``"paper"`` | ``"paper"`` (23 entries), ``"extended"``, or the features to append |
-    | ``render_mode`` | str or None | None | ``"rgb_array"`` (frames; gymnasium's ``RecordVideo`` needs ``pip install -e ".[video]"``) or ``"human"`` (a matplotlib window; warns where none can open) |
+    | ``render_mode`` | str or None | None | ``"rgb_array"`` (``RecordVideo``: the ``[video]`` extra) or ``"human"`` (warns without a display) |
 
     ``reset(seed=..., options=...)`` accepts ``options`` with ``"scenario"`` (a name or
     Scenario for this episode), ``"initial_state"`` (12 numbers) and ``"params"`` (a preset name
