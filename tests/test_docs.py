@@ -7,7 +7,9 @@ from __future__ import annotations
 import io
 import math
 import re
+import sys
 import tokenize
+import types
 from pathlib import Path
 
 import pytest
@@ -189,3 +191,24 @@ def test_training_docs_watch_snippet_records_and_plots_the_shipped_gains_model(t
     # eight different random tasks, each flown for its 10 s, none crashed
     assert all(len(f.t) == 1001 and f.diverged_at is None and f.controller == "ppo-gains" for f in flights)
     assert len({f.reference[0].tobytes() for f in flights}) == 8
+
+
+def test_model_docs_bring_your_own_example_flies_its_own_trajectory_disturbance_and_controller(tmp_path, monkeypatch, capsys):
+    from quad_env.plotting import disturbance_spans
+
+    monkeypatch.chdir(tmp_path)
+    module = types.ModuleType("bring_your_own")  # (a module of its own, as a user's script is: dataclasses look it up)
+    monkeypatch.setitem(sys.modules, module.__name__, module)
+    ns = module.__dict__
+    code = readme_snippet("bring-your-own", REPO_ROOT / "docs" / "model.md")
+    exec(compile(code, "docs/model.md (bring-your-own snippet)", "exec"), ns)  # noqa: S102 - the document's own code
+    printed = capsys.readouterr().out.splitlines()
+    # the two flights of the user's scenario, with the RMSE the comment says, and the env's episode of its whole length
+    assert printed == ["flc: RMSE 34.5 cm", "pd-cascade: RMSE 20.6 cm", "env: 20 s flown"]
+    log, scenario = ns["log"], ns["scenario"]
+    assert log.controller == "pd-cascade" and not log.diverged and log.t[-1] == pytest.approx(20.0)
+    reference = ns["ClimbingCircle"]().reference(log.t)
+    assert log.reference == pytest.approx(reference)  # the user's trajectory was flown
+    assert abs(log.disturbance[:, 4]).max() > 0.9 and abs(log.disturbance[:, 5]).max() > 0.45  # the gusts on y, the pulse on z
+    assert len(disturbance_spans(log)) == 3 and (tmp_path / "climbing-circle.png").stat().st_size > 10_000
+    assert ns["info"]["episode_metrics"]["duration"] == pytest.approx(scenario.duration)
