@@ -5,6 +5,7 @@ the README's controls snippet runs and says what the code does."""
 from __future__ import annotations
 
 import io
+import json
 import math
 import re
 import sys
@@ -212,3 +213,45 @@ def test_model_docs_bring_your_own_example_flies_its_own_trajectory_disturbance_
     assert abs(log.disturbance[:, 4]).max() > 0.9 and abs(log.disturbance[:, 5]).max() > 0.45  # the gusts on y, the pulse on z
     assert len(disturbance_spans(log)) == 3 and (tmp_path / "climbing-circle.png").stat().st_size > 10_000
     assert ns["info"]["episode_metrics"]["duration"] == pytest.approx(scenario.duration)
+
+
+PPO_LAST_LINE = re.compile(r"^random tasks: ISE ([+-]\d+) % against the paper FLC$")
+
+
+def run_readme_ppo_snippet(tmp_path, monkeypatch, capsys, steps: int | None = None, episodes: int | None = None):
+    """The README's PPO snippet, as written or with a smaller budget; returns its printed lines and namespace."""
+    monkeypatch.chdir(tmp_path)
+    code = readme_snippet("ppo")
+    if steps is not None:
+        assert code.count("model.learn(200_000)") == 1 and code.count('episode_set("random", 200,') == 1
+        code = code.replace("model.learn(200_000)", f"model.learn({steps})").replace('episode_set("random", 200,', f'episode_set("random", {episodes},')
+    ns: dict = {}
+    exec(compile(code, "README.md (ppo snippet)", "exec"), ns)  # noqa: S102 - the README's own code
+    return capsys.readouterr().out.splitlines(), ns
+
+
+def test_readme_ppo_snippet_trains_saves_and_scores_against_the_paper_flc(tmp_path, monkeypatch, capsys):
+    from stable_baselines3 import PPO
+
+    from train.models import load_model
+
+    printed, ns = run_readme_ppo_snippet(tmp_path, monkeypatch, capsys, steps=2048, episodes=4)
+    assert len(printed) == 1 and PPO_LAST_LINE.match(printed[-1]), printed
+    # saved the project's way: the metadata beside the zip, loaded by load_model, refused by PPO.load
+    meta = json.loads((tmp_path / "ppo.json").read_text())
+    assert meta["mode"] == "gains" and meta["env_kwargs"] == {"decimation": 25} and meta["obs_normalization"] is not None
+    assert load_model(tmp_path / "ppo.zip").meta == meta
+    with pytest.raises(ValueError, match="load_model"):
+        PPO.load(tmp_path / "ppo.zip")
+    ise = ns["ise"]
+    assert printed[-1] == f"random tasks: ISE {100 * (ise[0] / ise[1] - 1):+.0f} % against the paper FLC"
+
+
+@pytest.mark.slow
+def test_readme_ppo_snippet_as_written_prints_what_its_comment_says(tmp_path, monkeypatch, capsys):
+    """The whole budget (about two minutes of training, 200 episodes each): the printed change is the
+    comment's, give or take a few points (torch's thread count changes the last bits of a run)."""
+    printed, _ = run_readme_ppo_snippet(tmp_path, monkeypatch, capsys)
+    claimed = int(re.search(r"# ([+-]\d+) %$", readme_snippet("ppo").strip().splitlines()[-1]).group(1))
+    change = int(PPO_LAST_LINE.match(printed[-1]).group(1))
+    assert change < 0 and abs(change - claimed) <= 4, printed
