@@ -54,6 +54,8 @@ def test_gymnasium_env_checker_passes_without_warnings(control, scenario):
     env = gym.make("QuadFLC-v0", control=control, scenario=scenario)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # (the one warning expected where the tests run without a display: human mode shows nothing there)
+        warnings.filterwarnings("ignore", message="render_mode='human' shows the frames", category=UserWarning)
         gym_check_env(env.unwrapped)
     env.close()
 

@@ -89,7 +89,7 @@ def test_track_describe_and_a_resumed_start():
     bar.update(completed=60)
     bar.close()
     assert lines(out)[0] == "training: started (100 env steps), 50 env steps done before"
-    assert lines(out)[1] == "training: 60 % (60/100 env steps), 10 s, about 40 s left - evaluating"  # (this session's rate)
+    assert lines(out)[1] == "training: 60 % (60/100 env steps), 10 s, about 40 s left - evaluating"  # (the rate since the start)
     assert lines(out)[2] == "training: done, 60 env steps in 10 s"
 
 
