@@ -44,6 +44,8 @@ def test_extended_observation_passes_the_env_checker_with_its_documented_size(co
     assert len(OBS_LABELS) + len(OBSERVATIONS["extended"].labels(n_actions)) == env.observation_space.shape[0]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # (the one warning expected where the tests run without a display: human mode shows nothing there)
+        warnings.filterwarnings("ignore", message="render_mode='human' shows the frames", category=UserWarning)
         gym_check_env(env)
 
 
