@@ -5,9 +5,12 @@ the README's controls snippet runs and says what the code does."""
 from __future__ import annotations
 
 import io
+import json
 import math
 import re
+import sys
 import tokenize
+import types
 from pathlib import Path
 
 import pytest
@@ -16,7 +19,7 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 README = REPO_ROOT / "README.md"
 README_MAX_CHARS = 15_000
 #: directories that are not the project's own files (environments, caches, generated output)
-NOT_THE_PROJECT = {".git", ".venv", "venv", "build", "dist", "runs", "out", "results", "__pycache__", ".pytest_cache",
+NOT_THE_PROJECT = {".git", ".venv", "venv", "build", "dist", "runs", "out", "results", "logs", "__pycache__", ".pytest_cache",
                    ".ruff_cache", ".hypothesis", "node_modules"}
 #: words that narrate how the code got here (that is git log's job)
 HISTORY = re.compile(r"\bsessions?\b|tried and dropped|earlier version", re.IGNORECASE)
@@ -189,3 +192,66 @@ def test_training_docs_watch_snippet_records_and_plots_the_shipped_gains_model(t
     # eight different random tasks, each flown for its 10 s, none crashed
     assert all(len(f.t) == 1001 and f.diverged_at is None and f.controller == "ppo-gains" for f in flights)
     assert len({f.reference[0].tobytes() for f in flights}) == 8
+
+
+def test_model_docs_bring_your_own_example_flies_its_own_trajectory_disturbance_and_controller(tmp_path, monkeypatch, capsys):
+    from quad_env.plotting import disturbance_spans
+
+    monkeypatch.chdir(tmp_path)
+    module = types.ModuleType("bring_your_own")  # (a module of its own, as a user's script is: dataclasses look it up)
+    monkeypatch.setitem(sys.modules, module.__name__, module)
+    ns = module.__dict__
+    code = readme_snippet("bring-your-own", REPO_ROOT / "docs" / "model.md")
+    exec(compile(code, "docs/model.md (bring-your-own snippet)", "exec"), ns)  # noqa: S102 - the document's own code
+    printed = capsys.readouterr().out.splitlines()
+    # the two flights of the user's scenario, with the RMSE the comment says, and the env's episode of its whole length
+    assert printed == ["flc: RMSE 34.5 cm", "pd-cascade: RMSE 20.6 cm", "env: 20 s flown"]
+    log, scenario = ns["log"], ns["scenario"]
+    assert log.controller == "pd-cascade" and not log.diverged and log.t[-1] == pytest.approx(20.0)
+    reference = ns["ClimbingCircle"]().reference(log.t)
+    assert log.reference == pytest.approx(reference)  # the user's trajectory was flown
+    assert abs(log.disturbance[:, 4]).max() > 0.9 and abs(log.disturbance[:, 5]).max() > 0.45  # the gusts on y, the pulse on z
+    assert len(disturbance_spans(log)) == 3 and (tmp_path / "climbing-circle.png").stat().st_size > 10_000
+    assert ns["info"]["episode_metrics"]["duration"] == pytest.approx(scenario.duration)
+
+
+PPO_LAST_LINE = re.compile(r"^random tasks: ISE ([+-]\d+) % against the paper FLC$")
+
+
+def run_readme_ppo_snippet(tmp_path, monkeypatch, capsys, steps: int | None = None, episodes: int | None = None):
+    """The README's PPO snippet, as written or with a smaller budget; returns its printed lines and namespace."""
+    monkeypatch.chdir(tmp_path)
+    code = readme_snippet("ppo")
+    if steps is not None:
+        assert code.count("model.learn(200_000)") == 1 and code.count('episode_set("random", 200,') == 1
+        code = code.replace("model.learn(200_000)", f"model.learn({steps})").replace('episode_set("random", 200,', f'episode_set("random", {episodes},')
+    ns: dict = {}
+    exec(compile(code, "README.md (ppo snippet)", "exec"), ns)  # noqa: S102 - the README's own code
+    return capsys.readouterr().out.splitlines(), ns
+
+
+def test_readme_ppo_snippet_trains_saves_and_scores_against_the_paper_flc(tmp_path, monkeypatch, capsys):
+    from stable_baselines3 import PPO
+
+    from train.models import load_model
+
+    printed, ns = run_readme_ppo_snippet(tmp_path, monkeypatch, capsys, steps=2048, episodes=4)
+    assert len(printed) == 1 and PPO_LAST_LINE.match(printed[-1]), printed
+    # saved the project's way: the metadata beside the zip, loaded by load_model, refused by PPO.load
+    meta = json.loads((tmp_path / "ppo.json").read_text())
+    assert meta["mode"] == "gains" and meta["env_kwargs"] == {"decimation": 25} and meta["obs_normalization"] is not None
+    assert load_model(tmp_path / "ppo.zip").meta == meta
+    with pytest.raises(ValueError, match="load_model"):
+        PPO.load(tmp_path / "ppo.zip")
+    ise = ns["ise"]
+    assert printed[-1] == f"random tasks: ISE {100 * (ise[0] / ise[1] - 1):+.0f} % against the paper FLC"
+
+
+@pytest.mark.slow
+def test_readme_ppo_snippet_as_written_prints_what_its_comment_says(tmp_path, monkeypatch, capsys):
+    """The whole budget (about two minutes of training, 200 episodes each): the printed change is the
+    comment's, give or take a few points (torch's thread count changes the last bits of a run)."""
+    printed, _ = run_readme_ppo_snippet(tmp_path, monkeypatch, capsys)
+    claimed = int(re.search(r"# ([+-]\d+) %$", readme_snippet("ppo").strip().splitlines()[-1]).group(1))
+    change = int(PPO_LAST_LINE.match(printed[-1]).group(1))
+    assert change < 0 and abs(change - claimed) <= 4, printed

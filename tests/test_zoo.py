@@ -101,6 +101,10 @@ def test_the_zoo_trains_and_its_model_is_scored(tmp_path):
     meta = json.loads(model.with_suffix(".json").read_text())
     assert meta["mode"] == "gains" and meta["obs_normalization"] is not None
     assert meta["env_kwargs"]["decimation"] == 25 and "param_randomization" in meta["env_kwargs"]
+    from stable_baselines3 import PPO
+
+    with pytest.raises(ValueError, match=r"load it with train\.models\.load_model"):
+        PPO.load(model, device="cpu")  # (the imported copy would fly without the statistics)
 
     from train.compare import contenders
     from train.evaluate import episode_set, evaluate
@@ -116,6 +120,14 @@ def test_the_zoo_trains_and_its_model_is_scored(tmp_path):
     assert cli.returncode == 0, cli.stderr[-3000:]
     described = json.loads((tmp_path / "cmp" / "comparison.json").read_text())["descriptions"]["ppo-gains"]
     assert "model.zip" in described
+
+
+def test_git_ignores_the_zoos_run_folders():
+    # python -m rl_zoo3.train writes its runs under logs/ by default (--log-folder)
+    if not (REPO / ".git").exists():
+        pytest.skip("not a git checkout")
+    out = subprocess.run(["git", "check-ignore", "-q", "logs/ppo/QuadFLC-v0_1/QuadFLC-v0.zip"], cwd=REPO, check=False)
+    assert out.returncode == 0, "logs/ (rl-zoo3's run folders) is not in .gitignore"
 
 
 def test_compare_refuses_a_model_given_for_another_mode(tmp_path):

@@ -9,7 +9,7 @@ or ``quadflc train gains --seed 0 --run-dir runs/gains``.  The config and hyperp
 checked, and the envs and the model built, before the run directory is created; it then holds::
 
     config.json        the TrainConfig            hyperparams.yml  PPO and env settings used
-    run.json           seed, package versions, command line and wall time of each session
+    run.json           seed, package versions, command line and wall time (s, as measured) of each session
     checkpoints/       ckpt_<env steps>/ folders, each written whole (temp folder + os.replace)
     evaluations.csv    the held-out evaluation during training      tb/  TensorBoard logs
     model.zip + model.json            the final model (or the one saved on Ctrl-C)
@@ -72,6 +72,7 @@ from train.evaluate import Contender, Episode, episode_set, evaluate, summarize
 from train.features import raw_adapter, wrap_train_env
 from train.models import PPOPolicy, atomic_write_bytes, library_versions, obs_stats, save_model
 from train.policies import AnchoredMlpPolicy, sync_anchor
+from train.progress import progress
 
 CHECKPOINT_DIR = "checkpoints"
 CHECKPOINT_FORMAT = 1
@@ -153,8 +154,7 @@ class TrainingCallback(BaseCallback):
         """What a saved model's metadata records of its run: the seed, the distribution trained on
         (whole, train.protocol), the training wrappers, and the wall and CPU time so far."""
         return {"seed": self.config.seed, "training_distribution": training_distribution(self.config.mode, self.hp),
-                "wrappers": self.hp.get("wrappers"), "wall_time_s": round(self.elapsed(), 1),
-                "cpu_time_s": round(self.cpu_elapsed(), 1)}
+                "wrappers": self.hp.get("wrappers"), "wall_time_s": self.elapsed(), "cpu_time_s": self.cpu_elapsed()}
 
     def _on_training_start(self) -> None:
         self.session_start = time.perf_counter()
@@ -202,6 +202,26 @@ class TrainingCallback(BaseCallback):
             save_model(self.model, self.run_dir / "best_model.zip", mode=self.config.mode, env_kwargs=self.hp["env"],
                        vec_normalize=self.model.get_vec_normalize_env(), evaluation=row, **self.record())
         return row
+
+
+class ProgressCallback(BaseCallback):
+    """The run's progress in env steps (:mod:`train.progress`: a bar on a terminal, a line every
+    10 % and every 30 s elsewhere), from the steps a resumed run had done to its total budget."""
+
+    def __init__(self, description: str, total: int) -> None:
+        super().__init__()
+        self.bar = progress(description, total, unit="env steps")
+
+    def _on_training_start(self) -> None:
+        self.bar.update(completed=self.model.num_timesteps)
+        self.bar.start()
+
+    def _on_step(self) -> bool:
+        self.bar.update(completed=self.model.num_timesteps)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
 
 
 class ZeroPolicy:
@@ -503,17 +523,21 @@ def _learn(model: PPO, config: TrainConfig, hp: dict[str, Any], callback: Traini
     run_dir = config.run_dir
     t0 = time.perf_counter()
     final = run_dir / "model.zip"
+    bar = ProgressCallback(f"training {config.mode} ({run_dir})", int(hp["total_timesteps"])) if config.progress_bar else None
     try:
         if steps > 0:
-            model.learn(steps, callback=callback, reset_num_timesteps=reset, progress_bar=config.progress_bar,
+            model.learn(steps, callback=[callback] + ([bar] if bar is not None else []), reset_num_timesteps=reset,
                         tb_log_name="ppo")
     except KeyboardInterrupt:
         save_model(model, final, mode=config.mode, env_kwargs=hp["env"], vec_normalize=model.get_vec_normalize_env(),
                    interrupted=True, **callback.record())
-        update_last_session(run_dir, wall_time_s=round(time.perf_counter() - t0, 1), interrupted_at=int(model.num_timesteps))
+        update_last_session(run_dir, wall_time_s=time.perf_counter() - t0, interrupted_at=int(model.num_timesteps))
         raise TrainingInterrupted(final) from None
+    finally:
+        if bar is not None:
+            bar.bar.close(ok=False)  # (a run that ended normally closed it already)
     evaluation = callback.run_evaluation() if config.eval_episodes and steps > 0 else None
     save_model(model, final, mode=config.mode, env_kwargs=hp["env"], vec_normalize=model.get_vec_normalize_env(),
                evaluation=evaluation, **callback.record())
-    update_last_session(run_dir, wall_time_s=round(time.perf_counter() - t0, 1), finished_at=int(model.num_timesteps))
+    update_last_session(run_dir, wall_time_s=time.perf_counter() - t0, finished_at=int(model.num_timesteps))
     return final

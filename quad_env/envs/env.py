@@ -120,7 +120,8 @@ class QuadFLCEnv(gym.Env):
       last finite one, for a divergence), so the observation stays finite;
       ``info["termination_reason"]`` says which.
     * ``truncated``: the scenario's duration (10 s for the random task, 20 or 60 s for the paper
-      scenarios) is reached.  The registered ``max_episode_steps`` (6000) is only a safety net.
+      scenarios, a user's ``Scenario``'s own) is reached.  QuadFLC-v0 registers no
+      ``max_episode_steps``: ``gym.make`` adds no ``TimeLimit`` that would end a long scenario first.
 
     At the end of an episode ``info["episode_metrics"]`` holds the failure-charged ise_position
     and rmse_position (docs/scoring.md), ise_position_flown, ise_x, ise_y, ise_z, ise_psi,
@@ -149,7 +150,7 @@ class QuadFLCEnv(gym.Env):
     | ``thrust_floor`` | float | 0.5 | floor on U1 in the Eq. 5 inversion, fraction of m g |
     | ``tilt_limit_deg`` | float or None | None | clips the FLC's desired roll and pitch (deg, in (0, 90]; None: the paper, no clip) |
     | ``observation`` | str, ObservationFeatures or dict | ``"paper"`` | ``"paper"`` (23 entries), ``"extended"``, or the features to append |
-    | ``render_mode`` | str or None | None | ``"rgb_array"`` or ``"human"`` |
+    | ``render_mode`` | str or None | None | ``"rgb_array"`` (``RecordVideo``: the ``[video]`` extra) or ``"human"`` (warns without a display) |
 
     ``reset(seed=..., options=...)`` accepts ``options`` with ``"scenario"`` (a name or
     Scenario for this episode), ``"initial_state"`` (12 numbers) and ``"params"`` (a preset name
