@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
 import time
-from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import click
@@ -47,10 +45,9 @@ def compare_command(out_dir: Path, budget: str, episodes: int | None, suite_epis
     n_in = n_in if episodes is None else episodes
     n_suite = n_suite if suite_episodes is None else suite_episodes
     t0 = time.perf_counter()
-    what = f"scoring on {n_in} in-distribution episodes and {n_suite} per out-of-distribution group"
-    with progress_reporter(what) as progress, writing_to("--out", out_dir):
+    with writing_to("--out", out_dir):
         table, rows = run_comparison(out_dir, n_in, n_suite, models=chosen_models(models, MODELS_DIR),
-                                     figures=not no_figures, progress=progress)
+                                     figures=not no_figures, show_progress=True)
     click.echo(table)  # (not through rich: piped Markdown rows must not be wrapped at the terminal width)
     err_console.print(f"wrote comparison.md, comparison.csv, comparison.json, episodes.csv to {out_dir}/ "
                       f"in {time.perf_counter() - t0:.0f} s", highlight=False)
@@ -91,27 +88,4 @@ def chosen_models(models: dict[str, Path], shipped_dir: Path) -> dict[str, Path]
     from train.config import MODES
 
     return {m: shipped_dir / f"ppo_{m}.zip" for m in MODES} | models
-
-
-@contextlib.contextmanager
-def progress_reporter(what: str, every_s: float = 30.0) -> Iterator[Callable[[int, int, str], None]]:
-    """A ``progress(done, total, label)`` callback: a live status line on a terminal, else a log line
-    on stderr at every 10 % and at least every ``every_s`` seconds."""
-    t0 = last = time.perf_counter()
-    shown = [-1]
-    if err_console.is_terminal:
-        with err_console.status(what + "...") as status:
-            yield lambda done, total, label: status.update(f"{what}: {done}/{total} ({label}), {time.perf_counter() - t0:.0f} s")
-        return
-
-    def log(done: int, total: int, label: str) -> None:
-        nonlocal last
-        decile = 10 * done // max(total, 1)
-        now = time.perf_counter()
-        if decile > shown[0] or now - last >= every_s:
-            shown[0], last = decile, now
-            err_console.print(f"{what}: {done}/{total} ({label}), {now - t0:.0f} s", highlight=False, soft_wrap=True)
-
-    err_console.print(what + "...", highlight=False, soft_wrap=True)
-    yield log
 

@@ -6,7 +6,6 @@ import shlex
 from pathlib import Path
 
 import click
-from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
 from quadflc.common import OutputFile, console, err_console, writing_to
 
@@ -51,22 +50,21 @@ def tune_command(space: str, budget: str, episodes: int | None, popsize: int | N
     and the paper scenarios, and written with its provenance to RUN_DIR/gain_set.json (and --out).
     """
     from train.cmaes import config_from, default_run_dir, run, summary_line
+    from train.progress import progress
 
     config = config_from(space, budget, episodes, popsize, generations, seed)
     folder = run_dir or default_run_dir(config)
     command = command_line(space, budget=None if budget == "default" else budget, episodes=episodes, popsize=popsize,
                            generations=generations, seed=seed or None, run_dir=run_dir, out=out, name=None if name == "cmaes" else name)
-    columns = (SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-               TimeElapsedColumn())
     try:
         if out is not None:
             with writing_to("--out", out):
                 out.parent.mkdir(parents=True, exist_ok=True)
-        with Progress(*columns, console=err_console, transient=True) as progress:
-            task = progress.add_task(f"CMA-ES on {space}", total=config.budget.generations)
+        with progress(f"CMA-ES on {space}", config.budget.generations, unit="generations") as bar:
 
             def advance(record: dict) -> None:
-                progress.update(task, advance=1, description=f"CMA-ES on {space}: best of generation {min(record['fitness']):.4f}")
+                bar.advance(1)
+                bar.describe(f"best of generation {min(record['fitness']):.4f}")
 
             result = run(config, folder, resume=resume, out=out, name=name, command=command, on_generation=advance)
     except KeyboardInterrupt:

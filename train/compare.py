@@ -30,7 +30,7 @@ import csv
 import json
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -157,12 +157,12 @@ def episode_sets(n_in: int, n_suite: int = 0, paper: bool = True) -> dict[str, l
 
 
 def run_comparison(out_dir: Path, n_in: int = 500, n_suite: int = 64, models: dict[str, Path] | None = None,
-                   figures: bool = True, paper: bool = True,
-                   progress: Callable[[int, int, str], None] | None = None) -> tuple[str, list[dict[str, Any]]]:
+                   figures: bool = True, paper: bool = True, show_progress: bool = False) -> tuple[str, list[dict[str, Any]]]:
     """Score every contender on every set; write ``comparison.md`` (the tables), ``comparison.csv``
     (one row per set and contender), ``episodes.csv`` (every episode) and figures to ``out_dir``.
-    ``progress(done, total, what)`` is called after each (set, contender) pair.  Returns (the
+    ``show_progress``: report each (set, contender) pair on stderr (train.progress).  Returns (the
     Markdown tables, the rows)."""
+    from train.progress import progress
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -170,16 +170,16 @@ def run_comparison(out_dir: Path, n_in: int = 500, n_suite: int = 64, models: di
     sets = episode_sets(n_in, n_suite, paper)
     per_set: dict[str, dict[str, list[EpisodeResult]]] = {}
     episodes_rows: list[dict[str, Any]] = []
-    total, done = len(sets) * len(cons), 0
-    for set_name, episodes in sets.items():
-        per_set[set_name] = {}
-        for c in cons:  # (the paper flights are recorded, for their requirements)
-            per_set[set_name][c.name] = evaluate(c, episodes, shared, record=set_name in PAPER_SCENARIOS)
-            done += 1
-            if progress is not None:
-                progress(done, total, f"{set_name}: {c.name}")
-        for results in per_set[set_name].values():
-            episodes_rows += [r.row() | {"set": set_name} for r in results]
+    total = sum(len(eps) for eps in sets.values()) * len(cons)
+    with progress("comparing", total, unit="episodes", enabled=show_progress) as bar:
+        for set_name, episodes in sets.items():
+            per_set[set_name] = {}
+            for c in cons:  # (the paper flights are recorded, for their requirements)
+                bar.describe(f"{set_name}: {c.name}")
+                per_set[set_name][c.name] = evaluate(c, episodes, shared, record=set_name in PAPER_SCENARIOS)
+                bar.advance(len(episodes))
+            for results in per_set[set_name].values():
+                episodes_rows += [r.row() | {"set": set_name} for r in results]
     rows = summary_rows(per_set, [name for name in sets if name in GROUP_NAMES])
     info = {"dt": shared["dt"], "protocol": PROTOCOL, "training_distribution": TRAINING.to_dict(), "n_in_distribution": n_in,
             "n_suite": n_suite, "decimations": decimations(cons), "descriptions": {c.name: c.description for c in cons},
