@@ -169,9 +169,6 @@ AXES: dict[str, Axis] = {a.name: a for a in (
     Axis("figure-eight rate", "rad/s", "angular rate of a figure-eight (2 pi / period)", 0.5),
 )}  # fmt: skip
 
-#: the trajectory axes, by family: an episode of a mixture lies beyond on these when its family does
-FAMILY_AXES = {RandomSetpoints: (), RandomHelices: ("helix rate", "helix climb"), RandomEllipses: ("ellipse rate",),
-               RandomFigureEights: ("figure-eight rate",)}
 Range = tuple[float, float]
 
 
@@ -210,7 +207,8 @@ def support(task: TaskDistribution, vehicle: ParamRandomization | None = None, e
     g_lo, g_hi = task.gust_count
     axes["gusts"] = (0.0 if task.disturbance_probability < 1 else float(g_lo), float(g_hi) if disturbed else 0.0)
     pulsed = disturbed and task.pulse_probability > 0
-    p_lo, p_hi = sorted(abs(v) for v in task.pulse_amplitude)
+    a_lo, a_hi = task.pulse_amplitude
+    p_lo, p_hi = (0.0, max(-a_lo, a_hi)) if a_lo < 0 < a_hi else tuple(sorted((abs(a_lo), abs(a_hi))))
     always = task.disturbance_probability >= 1 and task.pulse_probability >= 1
     axes["pulse"] = (p_lo if always else 0.0, p_hi if pulsed else 0.0)
     wind = env_kwargs.get("disturbance")

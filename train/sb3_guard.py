@@ -150,4 +150,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # (through the module's own name: the guard entry pickles a reference to this module, which
+    # would otherwise be __main__, a name no loader can find)
+    from train import sb3_guard
+
+    sys.exit(sb3_guard.main())
