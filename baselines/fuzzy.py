@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quad_env._files import atomic_write_text, read_json_object
 from quad_env._validation import check_array, check_choice, unknown_name_message
 from quad_env.cascade import LAW_FLC, LOOPS, PAPER_FLC_GAINS, CascadeSpec, sugeno_pd_array, sugeno_pd_scalar
 from quad_env.params import QuadParams
@@ -69,15 +70,32 @@ class FLCGains:
         return FLCGains.from_array(arr, name or f"{self.name}-scaled")
 
     def to_json(self, path, **meta) -> None:
-        Path(path).write_text(json.dumps({"name": self.name, "loops": list(LOOPS), "columns": ["Ge", "Gde", "GU"],
-                                          "gains": [list(r) for r in self.table], **meta}, indent=2) + "\n")
+        """Write the set (and ``meta``, its provenance) to ``path``, atomically: a reader never
+        sees half a file (quad_env._files.atomic_write_text)."""
+        atomic_write_text(path, json.dumps({"name": self.name, "loops": list(LOOPS), "columns": ["Ge", "Gde", "GU"],
+                                            "gains": [list(r) for r in self.table], **meta}, indent=2) + "\n")
 
     @classmethod
     def from_json(cls, path) -> FLCGains:
-        data = json.loads(Path(path).read_text())
+        """The gain set of the JSON file ``path``; every failure is a one-line ValueError naming it."""
+        data = read_gain_file(path)
         if data.get("loops", list(LOOPS)) != list(LOOPS):
             raise ValueError(f"{path}: gain rows must be in the order {LOOPS}, got {data.get('loops')}")
-        return cls.from_array(data["gains"], data.get("name", Path(path).stem))
+        if "gains" not in data:
+            raise ValueError(f"{path}: a gain set needs 'gains' (6 rows of Ge, Gde, GU)")
+        try:
+            return cls.from_array(data["gains"], data.get("name", Path(path).stem))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: {' '.join(str(exc).split())}") from None
+
+
+#: the largest gain-set file read (bytes; the shipped ones are a few kB)
+MAX_GAIN_FILE_BYTES = 1 << 20
+
+
+def read_gain_file(path) -> dict:
+    """The JSON object of a gain-set file (FLC or PID), or a one-line ValueError naming the file."""
+    return read_json_object(path, "gain-set file", MAX_GAIN_FILE_BYTES)
 
 
 def gain_sets() -> dict[str, FLCGains]:

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from baselines.fuzzy import read_gain_file
+from quad_env._files import atomic_write_text
 from quad_env._validation import check_array, unknown_name_message
 from quad_env.cascade import LAW_PID, LOOPS, PAPER_FLC_GAINS, CascadeSpec
 from quad_env.params import QuadParams
@@ -102,19 +104,23 @@ class PIDGains:
         if clash:
             raise ValueError(f"meta must not set the gain set's own keys {sorted(data)}, got {clash}")
         data.update(meta)
-        Path(path).write_text(json.dumps(data, indent=2) + "\n")
+        atomic_write_text(path, json.dumps(data, indent=2) + "\n")  # (a reader never sees half a file)
 
     @classmethod
     def from_json(cls, path) -> PIDGains:
-        data = json.loads(Path(path).read_text())
+        """The PID gain set of the JSON file ``path``; every failure is a one-line ValueError naming it."""
+        data = read_gain_file(path)
         if data.get("loops", list(LOOPS)) != list(LOOPS) or data.get("columns", list(PID_COLUMNS)) != list(PID_COLUMNS):
             raise ValueError(f"{path}: PID gain rows must be in the order {LOOPS} and columns {PID_COLUMNS}, "
                              f"got {data.get('loops')} and {data.get('columns')}")
         bw = data.get("bandwidths", {})
         if not isinstance(bw, dict) or set(bw) - set(PIDBandwidths.__dataclass_fields__):
             raise ValueError(f"{path}: bandwidths must map some of {list(PIDBandwidths.__dataclass_fields__)} to rad/s, got {bw!r}")
-        return cls(PIDBandwidths(**bw), tuple(map(tuple, data.get("multipliers", ((1.0, 1.0, 1.0),) * 6))),
-                   data.get("name", Path(path).stem))
+        try:
+            return cls(PIDBandwidths(**bw), tuple(map(tuple, data.get("multipliers", ((1.0, 1.0, 1.0),) * 6))),
+                       data.get("name", Path(path).stem))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: {' '.join(str(exc).split())}") from None
 
 
 def pid_gain_sets() -> dict[str, PIDGains]:

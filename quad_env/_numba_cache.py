@@ -8,9 +8,21 @@ version), so any change compiles afresh:
 
 * under ``$NUMBA_CACHE_DIR/quadflc/<hash>`` when ``NUMBA_CACHE_DIR`` is set, else under
   ``$XDG_CACHE_HOME/quadflc/numba/<hash>`` (``~/.cache`` by default);
-* if that directory cannot be created or written, under the system's temporary directory (still
-  keyed by the hash), and failing that in a new temporary directory of this process (the core
-  then compiles in every process, but never from stale code).
+* if that directory cannot be created or written, under the system's temporary directory,
+  ``<temp>/quadflc-numba-<uid>/<hash>``;
+* failing both, in a new private temporary directory of this process (``mkdtemp``: the core then
+  compiles in every process, but never from stale code).
+
+**A cache this user owns.**  numba's cache index files are pickles: whoever can write the cache
+folder can run code in every process that loads it.  A cache folder (the ``<hash>`` folder and
+the folder holding it) is therefore created with mode 0700 and used only when it is a real folder
+owned by this user and writable by no one else (:func:`quad_env._files.private_dir_problem`);
+one that is not (the predictable temporary one pre-created by another local user, say) is
+refused with a one-line warning and the next candidate tried.
+
+**A corrupt cache entry** (a truncated index or data file) is removed and its kernel compiled
+again, once, with a one-line warning (:data:`CORRUPT_NOTICE`); numba alone would raise the same
+``UnpicklingError`` in every later process.
 
 numba itself falls back to a cache beside the source files (keyed by each file alone) when the
 directory it is given is not writable; choosing only directories that were just written to
@@ -36,6 +48,8 @@ from pathlib import Path
 
 from numba.core import event
 
+from quad_env._files import private_dir_problem
+
 CORE_MODULES = ("_jit.py", "vecmath.py", "dynamics.py", "cascade.py", "core.py", "task_kernel.py", "disturbance.py")
 
 
@@ -57,25 +71,42 @@ def core_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def _writable(path: Path) -> bool:
-    """Whether ``path`` is (or can be made) a directory this process can write a file in: tried,
-    not inferred from permission bits (which root ignores, and which say nothing of a read-only
-    file system)."""
+def _usable(path: Path) -> str | None:
+    """Why ``path`` cannot be the cache folder, or None.  The folder holding it, then ``path``
+    itself, is created (mode 0700) if missing and must be private to this user (module
+    docstring); then a file is written in it: tried, not inferred from permission bits (which root
+    ignores, and which say nothing of a read-only file system).  An unwritable folder gives
+    ``""`` (nothing to warn about: the next candidate is tried)."""
+    for folder in (path.parent, path):
+        try:
+            folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+        except OSError:
+            return ""
+        problem = private_dir_problem(folder)
+        if problem is not None:
+            return REFUSED_NOTICE.format(folder=folder, why=problem)
     try:
-        path.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=path, prefix=".probe-"):
             pass
     except OSError:
-        return False
-    return True
+        return ""
+    return None
+
+
+def _candidates(key: str) -> list[Path]:
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    return [_cache_root() / key, Path(tempfile.gettempdir()) / f"quadflc-numba-{uid}" / key]
 
 
 def cache_dir() -> Path:
     """The hash-keyed directory the compiled core is cached in (see the module docstring)."""
     key = core_hash()
-    for root in (_cache_root(), Path(tempfile.gettempdir()) / f"quadflc-numba-{os.getuid() if hasattr(os, 'getuid') else 0}"):
-        if _writable(root / key):
-            return root / key
+    for path in _candidates(key):
+        problem = _usable(path)
+        if problem is None:
+            return path
+        if problem:
+            logger.warning(problem)
     return Path(tempfile.mkdtemp(prefix=f"quadflc-numba-{key}-"))
 
 
@@ -106,6 +137,49 @@ class _CompileNotice(event.Listener):
         pass
 
 
+#: the warning of a refused cache folder (``{folder}``, ``{why}``)
+REFUSED_NOTICE = ("quad_env: not using the numba cache folder {folder}: it {why}; whoever can write it can run code "
+                  "in this process. Trying the next cache folder (or a private temporary one)")
+#: the warning of a corrupt cache entry (``{file}``, ``{error}``)
+CORRUPT_NOTICE = "quad_env: the numba cache entry {file} is unreadable ({error}); removed, compiling it again"
+
+
+def _guard_cache(dispatcher) -> None:
+    """Make the on-disk cache of ``dispatcher`` recover from a corrupt entry (module docstring):
+    an index or data file that fails to load is removed, a warning logged, and the kernel compiled
+    (numba then saves a fresh entry)."""
+    cache = getattr(dispatcher, "_cache", None)
+    load = getattr(cache, "load_overload", None)
+    if load is None or getattr(load, "_quadflc_guarded", False):
+        return
+
+    def load_overload(sig, target_context):
+        try:
+            return load(sig, target_context)
+        except Exception as exc:  # noqa: BLE001 - any failure to read an entry: pickle, EOF, a bad rebuild
+            cache_file = cache._cache_file
+            logger.warning(CORRUPT_NOTICE.format(file=cache_file._index_path, error=f"{type(exc).__name__}: {exc}"[:200]))
+            with contextlib.suppress(OSError):
+                os.unlink(cache_file._index_path)  # (its data files are numbered anew and overwritten)
+            return None
+
+    load_overload._quadflc_guarded = True
+    cache.load_overload = load_overload
+
+
+def _guard_core_caches() -> None:
+    """:func:`_guard_cache` on every compiled function of the core modules imported so far."""
+    import sys
+
+    from numba.core.registry import CPUDispatcher
+
+    for name, module in list(sys.modules.items()):
+        if name.startswith("quad_env.") and module is not None:
+            for value in list(vars(module).values()):
+                if isinstance(value, CPUDispatcher) and value.__module__ == name:
+                    _guard_cache(value)
+
+
 _notice: _CompileNotice | None = None
 
 
@@ -119,8 +193,8 @@ def _register_notice(cache: Path) -> None:
 @contextlib.contextmanager
 def keyed_cache_dir():
     """Point numba's cache at :func:`cache_dir` while the core modules are decorated (numba picks
-    the cache location at decoration time), then restore the previous setting; and register the
-    compile notice (see the module docstring)."""
+    the cache location at decoration time), then restore the previous setting; register the
+    compile notice and guard every cache entry against corruption (see the module docstring)."""
     from numba.core import config
 
     previous = config.CACHE_DIR
@@ -130,3 +204,4 @@ def keyed_cache_dir():
         yield
     finally:
         config.CACHE_DIR = previous
+        _guard_core_caches()

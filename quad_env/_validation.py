@@ -224,10 +224,51 @@ def check_episode_steps(dt: float, duration: float, argument: str) -> int:
 
 
 def check_seed(argument: str, seed: object) -> int | None:
-    """A seed: None or an integer >= 0 (what NumPy's generators accept)."""
+    """A seed: None or an integer >= 0, as a Python int: an ``int`` or a NumPy integer (what
+    NumPy's generators accept).  A float is refused even when integral (``5.0``): a seed is a
+    label, not a quantity, and every front (single env, vector env, SB3 adapter, disturbances,
+    the training config) gives this one answer."""
     if seed is None:
         return None
-    return check_integer(argument, seed, low=0)
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, (bool, np.bool_, np.timedelta64)):
+        raise TypeError(f"{argument} must be an integer >= 0 (an int or a NumPy integer) or None, got {type(seed).__name__} {show(seed)}")
+    seed = int(seed)
+    if seed < 0:
+        raise ValueError(f"{argument} must be an integer >= 0 (an int or a NumPy integer) or None, got {seed!r}")
+    return seed
+
+
+def available_memory() -> int | None:
+    """Bytes of memory a new allocation can have: Linux's ``MemAvailable`` (``/proc/meminfo``),
+    else the free physical pages (``os.sysconf``); None where neither is known."""
+    import os
+
+    try:
+        with open("/proc/meminfo", "rb") as fh:
+            for line in fh:
+                if line.startswith(b"MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+#: below this many bytes an estimate is not compared with the free memory (no machine lacks it)
+MEMORY_CHECK_FROM = 256 << 20
+
+
+def check_memory(needed: float, what: str, hint: str) -> None:
+    """A ValueError when ``needed`` bytes (an estimate) exceed the memory available
+    (:func:`available_memory`): ``what`` says what would take it, ``hint`` how to ask for less."""
+    if needed < MEMORY_CHECK_FROM:
+        return
+    free = available_memory()
+    if free is not None and needed > free:
+        raise ValueError(f"{what} needs about {needed / 1e9:.3g} GB of memory; this machine has {free / 1e9:.3g} GB available: "
+                         f"{hint}")
 
 
 def check_reset_options(options: object, allowed: tuple[str, ...], dt: float):

@@ -26,7 +26,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from quad_env._validation import check_array, check_name, check_number, check_range, show
+from quad_env._validation import MAX_DURATION, check_array, check_name, check_number, check_range, show
 
 N_SINES = 3
 AXIS_COEFFS = 2 + 3 * N_SINES  # c0, c1, then (A, w, p) per sinusoid
@@ -39,6 +39,12 @@ PHASE_MAX = 1e4
 PERIOD_RANGE = (0.1, 1e6)
 #: |coefficient| of a SineSum: what the builders' bounds add up to, well below any overflow
 COEFFICIENT_MAX = 1e6
+#: the largest |reference| (m, rad) and |reference rate| (m/s, rad/s) a user trajectory may return:
+#: what a SineSum reaches at most within MAX_DURATION (``c0 + c1 t + 3 A``, ``c1 + 3 A w``).  Far
+#: beyond them the core's angle arithmetic loses every digit (a yaw reference of 1e23 rad made the
+#: desired angles NaN)
+REFERENCE_MAX = COEFFICIENT_MAX * (1 + MAX_DURATION + N_SINES)
+REFERENCE_RATE_MAX = COEFFICIENT_MAX * (1 + N_SINES * COEFFICIENT_MAX)
 
 
 @runtime_checkable
@@ -324,8 +330,9 @@ def check_trajectory(value: object, argument: str = "trajectory") -> Trajectory:
 
 def reference_table(trajectory: Trajectory, times: np.ndarray, argument: str = "trajectory") -> np.ndarray:
     """``[x_d, y_d, z_d, psi_d, dx_d, dy_d, dz_d, dpsi_d]`` at each time: shape times.shape + (8,).
-    The trajectory must return real, finite numbers of shape times.shape + (4,)."""
+    The trajectory must return real, finite numbers of shape times.shape + (4,), at most
+    REFERENCE_MAX (REFERENCE_RATE_MAX for the rates) in magnitude."""
     expected = np.shape(times) + (4,)
-    ref = check_array(f"{argument}.reference(t)", trajectory.reference(times), expected)
-    rate = check_array(f"{argument}.reference_rate(t)", trajectory.reference_rate(times), expected)
+    ref = check_array(f"{argument}.reference(t)", trajectory.reference(times), expected, bound=REFERENCE_MAX)
+    rate = check_array(f"{argument}.reference_rate(t)", trajectory.reference_rate(times), expected, bound=REFERENCE_RATE_MAX)
     return np.concatenate([ref, rate], axis=-1)

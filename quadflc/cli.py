@@ -8,7 +8,9 @@
 No command ends in a traceback for a bad input: output paths are checked when the command line
 is parsed (:class:`quadflc.common.OutputFile`, :class:`quadflc.common.OutputDir`), and a
 ValueError or TypeError of the library (an argument it refuses) becomes a one-line usage error
-(exit code 2) in :class:`QuadFLCGroup`, the one place that catches them.
+(exit code 2) in :class:`QuadFLCGroup`, the one place that catches them; an OSError while a
+command writes or reads (a full disk, a read-only folder) becomes a one-line error (exit code 1)
+naming the file there too.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from quadflc.common import (
     fly,
     json_safe,
     note_compiling,
+    os_error_text,
     params_option,
     random_tasks,
     requirements_table,
@@ -52,7 +55,8 @@ PAPER_RUN = tuple(PAPER_SCENARIOS)
 class QuadFLCGroup(click.Group):
     """The ``quadflc`` group: a ValueError or TypeError raised by the library while a command runs
     (an argument it refuses, e.g. a dt with an absurd step count) is shown as a one-line usage
-    error (exit code 2), not a traceback."""
+    error (exit code 2), an OSError (a full disk, a read-only folder) as a one-line error naming
+    the file (exit code 1), not a traceback."""
 
     def invoke(self, ctx: click.Context):
         try:
@@ -60,6 +64,8 @@ class QuadFLCGroup(click.Group):
         except (ValueError, TypeError) as exc:
             message = " ".join(str(exc).split()) or type(exc).__name__
             raise click.UsageError(message) from exc
+        except OSError as exc:  # a full disk, a read-only folder, a name too long: one line, exit code 1
+            raise click.ClickException(os_error_text(exc)) from exc
 
 
 def _task_description(task) -> str:

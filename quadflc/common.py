@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import io
 import json
 import logging
 import math
@@ -24,6 +25,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from quad_env._files import atomic_write_text
 from quad_env._validation import unknown_name_message
 from quad_env.params import PRESETS
 from quad_env.requirements import RequirementCheck
@@ -151,12 +153,41 @@ def dt_option(f: Callable) -> Callable:
                              f"up to {DT_REJECT} is allowed with a warning.")(f)
 
 
+#: the longest file name and path most file systems take (bytes): POSIX's NAME_MAX and PATH_MAX of Linux
+NAME_MAX = 255
+PATH_MAX = 4096
+
+
+def name_problem(path: Path) -> str | None:
+    """Why ``path`` is not a name a file system takes (a part over NAME_MAX bytes, the whole over
+    PATH_MAX), or None.  (Asked before anything touches the path: the OS refuses such a name with
+    ENAMETOOLONG even to look it up.)"""
+    encoded = os.fsencode(path)
+    if len(encoded) >= PATH_MAX:
+        return f"the path is {len(encoded):,} bytes long; at most {PATH_MAX - 1:,} are allowed"
+    for part in path.parts:
+        size = len(os.fsencode(part))
+        if size > NAME_MAX:
+            return f"the name {part[:40]}... is {size} bytes long; a file or folder name has at most {NAME_MAX}"
+    return None
+
+
+def os_error_text(exc: OSError) -> str:
+    """An OSError as one line: ``FILE: No space left on device``."""
+    name = exc.filename
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    return f"{name}: {reason}" if name is not None else reason
+
+
 def output_problem(path: Path, directory: bool) -> str | None:
     """Why ``path`` cannot be written as a file (``directory`` False) or used as a directory
     (True), or None: an existing path must be of the right kind and writable; a missing one needs
     its nearest existing ancestor to be a writable directory (its parents are created)."""
     if str(path) == "":
         return "the path is empty"
+    problem = name_problem(path)
+    if problem is not None:
+        return problem
     if path.exists():
         if directory and not path.is_dir():
             return f"{path} is a file, not a directory"
@@ -323,9 +354,8 @@ def json_safe(value):
 
 
 def write_json(path: Path, data) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(json_safe(data), indent=2) + "\n")
+    """``data`` as JSON in ``path``, atomically (a reader never sees half a file)."""
+    atomic_write_text(path, json.dumps(json_safe(data), indent=2) + "\n")
 
 
 def write_rows_csv(path: Path, rows: Iterable[Mapping]) -> None:
@@ -334,13 +364,12 @@ def write_rows_csv(path: Path, rows: Iterable[Mapping]) -> None:
     columns: list[str] = []
     for r in rows:
         columns += [k for k in r if k not in columns]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=columns, restval="")
-        writer.writeheader()
-        for r in rows:
-            writer.writerow({k: "" if v is None else v for k, v in r.items()})
+    buf = io.StringIO(newline="")
+    writer = csv.DictWriter(buf, fieldnames=columns, restval="")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: "" if v is None else v for k, v in r.items()})
+    atomic_write_text(path, buf.getvalue())  # (a reader never sees half a file)
 
 
 def fmt(value, digits: int = 3) -> str:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
+import yaml
 
-from quadflc.common import OutputDir, err_console
+from quad_env._files import loads_json
+from quadflc.common import OutputDir, err_console, os_error_text
+from train.limits import MAX_EVAL_EPISODES
 
 MODES = ("gains", "residual", "direct", "rates")
 
@@ -22,7 +24,7 @@ MODES = ("gains", "residual", "direct", "rates")
 @click.option("--resume", "resume_dir", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
               metavar="RUN_DIR", help="Continue RUN_DIR from its latest checkpoint (same total budget); MODE is read from it.")
 @click.option("--eval-freq", type=click.IntRange(0), default=50_000, show_default=True, help="Held-out evaluation every N env steps.")
-@click.option("--eval-episodes", type=click.IntRange(0), default=32, show_default=True,
+@click.option("--eval-episodes", type=click.IntRange(0, MAX_EVAL_EPISODES), default=32, show_default=True,
               help="Held-out episodes per evaluation (fixed seeds, apart from the comparison's).")
 @click.option("--checkpoint-freq", type=click.IntRange(0), default=100_000, show_default=True, help="Checkpoint every N env steps.")
 @click.option("--keep-checkpoints", type=click.IntRange(1), default=3, show_default=True,
@@ -46,8 +48,11 @@ def train_command(mode: str | None, timesteps: int | None, num_envs: int | None,
     before exiting; --resume RUN_DIR continues from the latest checkpoint.
     """
     from train.config import TrainConfig
+    from train.limits import check_run_resources
     from train.ppo import RunSetupError, TrainingInterrupted, resume, train
+    from train.rundir import RunDirInUse
 
+    config = None
     try:
         if resume_dir is not None:
             path = resume(resume_dir)
@@ -55,9 +60,9 @@ def train_command(mode: str | None, timesteps: int | None, num_envs: int | None,
             if mode is None:
                 raise click.UsageError("give a MODE (gains, residual, direct, rates) or --resume RUN_DIR")
             try:
-                overrides = json.loads(env_kwargs)
-            except json.JSONDecodeError as exc:
-                raise click.BadParameter(f"not JSON: {exc}", param_hint="'--env-kwargs'") from exc
+                overrides = loads_json(env_kwargs, "")
+            except ValueError as exc:
+                raise click.BadParameter(str(exc).strip(), param_hint="'--env-kwargs'") from exc
             if not isinstance(overrides, dict):
                 raise click.BadParameter(f"must be a JSON object of QuadFLC-v0 kwargs, got {env_kwargs}", param_hint="'--env-kwargs'")
             try:
@@ -66,7 +71,11 @@ def train_command(mode: str | None, timesteps: int | None, num_envs: int | None,
                                      eval_episodes=eval_episodes, checkpoint_freq=checkpoint_freq,
                                      keep_checkpoints=keep_checkpoints, env_kwargs=overrides, progress_bar=not no_progress,
                                      **({} if hyperparams_file is None else {"hyperparams_file": hyperparams_file}))
-                config.hyperparams()  # refused here, before the run directory exists
+                hp = config.hyperparams()  # refused here, before the run directory exists
+                check_run_resources(config, hp, f"hyperparameters of mode {mode!r}")
+            except yaml.YAMLError as exc:
+                raise click.BadParameter(f"{config.hyperparams_file}: not a hyperparameter file ({' '.join(str(exc).split())})",
+                                         param_hint="'--hyperparams'") from exc
             except (ValueError, TypeError) as exc:
                 raise click.UsageError(" ".join(str(exc).split())) from exc
             path = train(config)
@@ -74,8 +83,28 @@ def train_command(mode: str | None, timesteps: int | None, num_envs: int | None,
         err_console.print(f"interrupted: the model so far is saved as {exc.model_path}", highlight=False)
         raise SystemExit(130) from None
     except KeyboardInterrupt:
-        err_console.print("interrupted before training started: no model was saved", highlight=False)
+        err_console.print(interrupted_message(resume_dir or (config.run_dir if config is not None else None)), highlight=False)
         raise SystemExit(130) from None
     except (FileExistsError, FileNotFoundError, RunSetupError) as exc:
         raise click.UsageError(str(exc)) from exc
+    except RunDirInUse as exc:
+        raise click.ClickException(str(exc)) from exc
+    except OSError as exc:  # a full disk, a read-only run folder
+        raise click.ClickException(os_error_text(exc)) from exc
     click.echo(str(path))
+
+
+def interrupted_message(run_dir: Path | None) -> str:
+    """What a Ctrl-C outside training (during the set-up, or a second one while the model was being
+    saved) left in ``run_dir``: said from what is there, not assumed."""
+    from train.ppo import latest_checkpoint
+
+    if run_dir is None or not (Path(run_dir) / "config.json").exists():
+        return "interrupted before training started: no model was saved"
+    latest = latest_checkpoint(Path(run_dir))
+    model = Path(run_dir) / "model.zip"
+    saved = f"{model} (from an earlier save) is kept; " if model.exists() else ""
+    if latest is None:
+        return f"interrupted: no model was saved this time; {saved}the run has no checkpoint yet, start it again"
+    return (f"interrupted: no model was saved this time; {saved}the checkpoints are whole: quadflc train --resume "
+            f"{run_dir} continues from {latest.name}")

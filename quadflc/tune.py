@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
-from quadflc.common import OutputFile, console, err_console, writing_to
+from quadflc.common import OutputDir, OutputFile, console, err_console, os_error_text, writing_to
 
 SPACES = ("flc", "flc-inputs", "pid", "pid-bandwidths")
 BUDGETS = ("tiny", "small", "default")
@@ -33,7 +33,7 @@ def command_line(space: str, **options) -> str:
 @click.option("--popsize", type=click.IntRange(2), default=None, help="Candidates per generation (overrides --budget).")
 @click.option("--generations", type=click.IntRange(1), default=None, help="Generations (overrides --budget).")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of CMA-ES.")
-@click.option("--run-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+@click.option("--run-dir", type=OutputDir(), default=None,
               help="Run folder: config.json, generations.jsonl, gain_set.json (default runs/cmaes-SPACE-sSEED).")
 @click.option("--resume", is_flag=True, help="Continue the run in the run folder (the same SPACE, budget and seed).")
 @click.option("--out", type=OutputFile((".json",)), default=None, metavar="FILE",
@@ -46,11 +46,12 @@ def tune_command(space: str, budget: str, episodes: int | None, popsize: int | N
     'pid' the PID's Kp, Ki, Kd per loop group, 'pid-bandwidths' its four bandwidths.
 
     The objective is the mean failure-charged position ISE plus 0.01 x effort.  Every generation
-    is logged to the run folder; Ctrl-C loses at most the generation in progress and --resume
-    continues bit-identically.  The result is checked on 200 held-out episodes (the comparison's)
+    is logged to the run folder (one run at a time: a second one is refused while it is locked);
+    Ctrl-C loses at most the generation in progress and --resume continues bit-identically.  The result is checked on 200 held-out episodes (the comparison's)
     and the paper scenarios, and written with its provenance to RUN_DIR/gain_set.json (and --out).
     """
     from train.cmaes import config_from, default_run_dir, run, summary_line
+    from train.rundir import RunDirInUse, RunLock
 
     config = config_from(space, budget, episodes, popsize, generations, seed)
     folder = run_dir or default_run_dir(config)
@@ -62,7 +63,7 @@ def tune_command(space: str, budget: str, episodes: int | None, popsize: int | N
         if out is not None:
             with writing_to("--out", out):
                 out.parent.mkdir(parents=True, exist_ok=True)
-        with Progress(*columns, console=err_console, transient=True) as progress:
+        with RunLock(folder), Progress(*columns, console=err_console, transient=True) as progress:
             task = progress.add_task(f"CMA-ES on {space}", total=config.budget.generations)
 
             def advance(record: dict) -> None:
@@ -72,5 +73,9 @@ def tune_command(space: str, budget: str, episodes: int | None, popsize: int | N
     except KeyboardInterrupt:
         err_console.print(f"interrupted: the finished generations are in {folder}/; --resume continues", highlight=False)
         raise SystemExit(130) from None
+    except RunDirInUse as exc:
+        raise click.ClickException(str(exc)) from exc
+    except OSError as exc:  # a read-only or full run folder (or --out)
+        raise click.ClickException(os_error_text(exc)) from exc
     console.print(summary_line(result), highlight=False)
     err_console.print(f"gain set written to {folder}/gain_set.json" + (f" and {out}" if out is not None else ""), highlight=False)

@@ -86,7 +86,8 @@ def test_a_planted_policy_pth_is_refused(tmp_path):
             raw = zin.read(item.filename)
             if item.filename == "policy.pth":
                 buf = io.BytesIO()
-                torch.save({"plant": Plant(marker)}, buf)
+                # (padded to the size of the model's weights: a smaller member is refused before torch.load)
+                torch.save({"plant": Plant(marker), "padding": torch.zeros(len(raw) // 4)}, buf)
                 raw = buf.getvalue()
             zout.writestr(item, raw)
     shutil.copy(src.with_suffix(".json"), path.with_suffix(".json"))
@@ -218,7 +219,7 @@ def test_resume_refuses_a_planted_tensor_file(run_dir, tmp_path, member):
     marker = tmp_path / "marker"
     target = latest_checkpoint(run) / member
     torch.save({"state": Plant(marker)}, target)
-    with pytest.raises(RunSetupError, match="cannot resume from it"):
+    with pytest.raises(RunSetupError, match="cannot resume: "):
         resume(run)
     assert not marker.exists()
     torch.load(target, weights_only=False)
@@ -235,7 +236,7 @@ def test_resume_refuses_planted_arrays(run_dir, tmp_path):
     plant[0] = Plant(marker)
     arrays["batch.x"] = plant
     np.savez(target, **arrays)
-    with pytest.raises(RunSetupError, match="cannot resume from it"):
+    with pytest.raises(RunSetupError, match="cannot resume: "):
         resume(run)
     assert not marker.exists()
     with np.load(target, allow_pickle=True) as npz:
@@ -275,5 +276,5 @@ def test_cli_resume_with_a_planted_checkpoint_runs_nothing(run_dir, tmp_path):
     torch.save({"state": Plant(marker)}, latest_checkpoint(run) / "policy.pth")
     result = run_cli("train", "--resume", str(run), "--no-progress")
     assert result.returncode == 2, result.stderr
-    assert "cannot resume from it" in error_line(result)
+    assert "cannot resume: " in error_line(result)
     assert not marker.exists()

@@ -69,6 +69,7 @@ import numpy as np
 from baselines.fuzzy import GAIN_SET_DIR, FLCGains
 from baselines.pid import PID_GAIN_SET_DIR, PIDBandwidths, PIDGains
 from baselines.policies import PIDPolicy
+from quad_env._files import atomic_write_text
 from quad_env.cascade import LOOPS, PAPER_FLC_GAINS
 from quad_env.envs.config import RewardWeights
 from quad_env.scenarios import ParamRandomization
@@ -344,12 +345,12 @@ def run(config: TuneConfig, run_dir: Path | None = None, *, resume: bool = False
         if log_path.exists():
             raise ValueError(f"run_dir {run_dir} already holds a run ({LOG_NAME}); resume it or choose another run_dir")
         run_dir.mkdir(parents=True, exist_ok=True)
-        config_path.write_text(json.dumps({"config": config.to_dict(), "command": command, "quadflc_version": quadflc_version(),
-                                           "cma_version": package_version("cma")}, indent=2) + "\n")
+        atomic_write_text(config_path, json.dumps({"config": config.to_dict(), "command": command, "quadflc_version": quadflc_version(),
+                                                   "cma_version": package_version("cma")}, indent=2) + "\n")
         records = []
     if len(records) < config.budget.generations:
         # rewrite the log as replayed, so a line cut off in an interrupted write does not stay in it
-        log_path.write_text("".join(json.dumps(r) + "\n" for r in records))
+        atomic_write_text(log_path, "".join(json.dumps(r) + "\n" for r in records))
     es = new_strategy(config)
     replay(es, records)
     for rec in records if on_generation is not None else ():

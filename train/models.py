@@ -7,9 +7,11 @@ activation function by name), the env kwargs it was trained with, the quadflc an
 versions it was trained on and (with VecNormalize) the observation statistics.  The zip is SB3's
 own format, so ``PPO.load`` opens it.
 
-:func:`load_model` reads the metadata first and refuses, with a one-line ValueError, a model for
-another mode or observation layout, a policy or env kwargs this version would not build, or
-malformed observation statistics.  It then builds the policy from the metadata and reads from the
+:func:`load_model` reads the metadata first (at most 1 MB) and refuses, with a one-line ValueError,
+a model for another mode or observation layout, a policy or env kwargs this version would not
+build, a network beyond the bounds of :mod:`train.limits` (checked before it is built, and
+against the size of the zip's weights), malformed observation statistics, or weights that are not
+finite real numbers of the policy's shapes.  It then builds the policy from the metadata and reads from the
 zip only two members: ``data`` parsed as JSON, with every ``:serialized:`` (cloudpickle) entry
 ignored and replaced by what the metadata says, and ``policy.pth`` read with
 ``torch.load(..., weights_only=True)`` (tensors only).
@@ -30,6 +32,7 @@ import os
 import platform
 import tempfile
 import zipfile
+import zlib
 from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -37,9 +40,11 @@ from typing import Any
 
 import numpy as np
 
+from quad_env._files import read_json_object
 from quad_env.core import OBS_SIZE
 from train.config import ANCHORED_POLICY, MODES, check_env_kwargs, policy_class_name, policy_kwargs, policy_kwargs_section
 from train.config import env_kwargs as env_kwargs_of
+from train.limits import check_network, network_size
 
 #: version 2 adds ``policy`` and ``policy_kwargs``, which loading without unpickling needs
 METADATA_FORMAT = 2
@@ -161,18 +166,25 @@ def save_model(model, path: Path, *, mode: str, env_kwargs: dict[str, Any], vec_
     return path
 
 
+#: the largest metadata file read (bytes; a model's is a few kB)
+MAX_METADATA_BYTES = 1 << 20
+#: the largest weight magnitude a loaded policy may hold: a trained policy's are of order 1; far
+#: larger ones overflow float32 in a forward pass (NaN actions, "Expected parameter loc ...")
+MAX_WEIGHT = 1e6
+#: the metadata fields :func:`check_metadata` reads, and the JSON types each must have
+METADATA_TYPES = {"format": int, "algorithm": str, "mode": str, "observation_size": int, "action_size": int, "policy": str,
+                  "policy_kwargs": (dict, type(None)), "env_kwargs": dict, "num_timesteps": int}
+
+
 def read_metadata(path: Path) -> dict[str, Any]:
     mpath = metadata_path(path)
     if not mpath.is_file():
         raise FileNotFoundError(f"{path}: no metadata file {mpath.name} beside the model; a QuadFLC model is saved "
                                 "with its metadata JSON (train/models.py save_model)")
     try:
-        meta = json.loads(mpath.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: its metadata {mpath.name} is not JSON ({exc})") from None
-    if not isinstance(meta, dict):
-        raise ValueError(f"{path}: its metadata {mpath.name} must be a JSON object, got {type(meta).__name__}")
-    return meta
+        return read_json_object(mpath, "model metadata", MAX_METADATA_BYTES)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {str(exc).removeprefix(f'{mpath}: ')} ({mpath.name})") from None
 
 
 def check_metadata(meta: dict[str, Any], path: Path, mode: str | None):
@@ -219,6 +231,7 @@ def check_metadata(meta: dict[str, Any], path: Path, mode: str | None):
         raise ValueError(f"{path}: metadata has no 'obs_normalization' (the VecNormalize observation statistics, "
                          "or null for a model trained on raw observations)")
     check_obs_stats(meta["obs_normalization"], path, size)
+    check_network(size, meta["action_size"], meta.get("policy_kwargs"), f"{path}: metadata")
     return config
 
 
@@ -243,7 +256,12 @@ def check_obs_stats(stats: Any, path: Path, size: int = OBS_SIZE) -> None:
 
 
 def _is_finite_number(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:  # (an int too large for a float)
+        return False
 
 
 @dataclass
@@ -324,23 +342,28 @@ def _short(value: Any) -> str:
     return repr(np.asarray(value).tolist()) if isinstance(value, np.ndarray) else repr(value)
 
 
-def read_zip_members(path: Path) -> dict[str, bytes]:
+def read_zip_members(path: Path, min_policy_bytes: int = 0) -> dict[str, bytes]:
     """The zip members :func:`load_model` reads (``ZIP_MEMBERS``), each size-capped; nothing else of
-    the zip is opened.  ValueError for a file that is not such a zip."""
+    the zip is opened.  ValueError for a file that is not such a zip, and for a ``policy.pth``
+    smaller than ``min_policy_bytes`` (the float32 weights the metadata's network has: a file that
+    cannot hold them is refused before the network is built)."""
     try:
         with zipfile.ZipFile(path) as zf:
             names = set(zf.namelist())
             out = {}
             for name, cap in ZIP_MEMBERS.items():
                 if name not in names:
-                    raise ValueError(f"{path}: not an SB3 model zip (no {name!r} member; it has {sorted(names)})")
+                    raise ValueError(f"{path}: not an SB3 model zip (no {name!r} member; it has {sorted(names)[:20]})")
                 size = zf.getinfo(name).file_size
                 if size > cap:
                     raise ValueError(f"{path}: zip member {name!r} is {size} bytes; at most {cap} are read")
+                if name == "policy.pth" and size < min_policy_bytes:
+                    raise ValueError(f"{path}: zip member 'policy.pth' is {size:,} bytes; the network of its metadata has "
+                                     f"{min_policy_bytes // 4:,} float32 weights ({min_policy_bytes:,} bytes)")
                 out[name] = zf.read(name)
             return out
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise ValueError(f"{path}: not a readable zip ({exc})") from None
+    except (zipfile.BadZipFile, OSError, EOFError, zlib.error, NotImplementedError, RuntimeError) as exc:
+        raise ValueError(f"{path}: not a readable zip ({' '.join(str(exc).split())[:200]})") from None
 
 
 def sb3_data(raw: bytes, path: Path) -> dict[str, Any]:
@@ -391,11 +414,11 @@ def build_ppo(meta: dict[str, Any], data: dict[str, Any], config, device: str = 
 
 def load_model(path: Path | str, mode: str | None = None, device: str = "cpu") -> PPOPolicy:
     """Load a saved model as a :class:`PPOPolicy`, after checking its metadata against ``mode``
-    (None: any mode), this version's observation layout and the env's validation of its env
-    kwargs.  Unpickles nothing: the policy is built from the metadata and its weights read with
-    ``torch.load(..., weights_only=True)``."""
-    import pickle
-
+    (None: any mode), this version's observation layout, the env's validation of its env kwargs
+    and the network bounds (train/limits.py).  Unpickles nothing: the policy is built from the
+    metadata and its weights read with ``torch.load(..., weights_only=True)``, then checked
+    (:func:`check_weights`: the policy's tensors, finite, real, bounded).  Every refused file is a
+    one-line ValueError naming it (FileNotFoundError for a missing model or metadata file)."""
     import torch
 
     path = Path(path)
@@ -405,22 +428,52 @@ def load_model(path: Path | str, mode: str | None = None, device: str = "cpu") -
         raise FileNotFoundError(f"no model file {path}")
     meta = read_metadata(path)
     config = check_metadata(meta, path, mode)
-    members = read_zip_members(path)
+    weights, _ = network_size(config.observation_size, meta["action_size"], meta.get("policy_kwargs"))
+    members = read_zip_members(path, min_policy_bytes=4 * weights)
     data = sb3_data(members["data"], path)
     try:
         model = build_ppo(meta, data, config, device)
-    except ValueError as exc:
+    except (ValueError, TypeError, OverflowError) as exc:
         raise ValueError(f"{path}: {exc}") from None
     try:
         state = torch.load(io.BytesIO(members["policy.pth"]), map_location=device, weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError) as exc:
+    except Exception as exc:  # noqa: BLE001 - any failure of the tensor-only loader means the member is refused
         raise ValueError(f"{path}: policy.pth is refused (only tensors are read): {' '.join(str(exc).split())[:300]}") from None
+    check_weights(state, model.policy, path)
     try:
         model.policy.load_state_dict(state)
     except (RuntimeError, TypeError, AttributeError) as exc:
         raise ValueError(f"{path}: policy.pth does not fit the policy its metadata describes "
                          f"({meta.get('policy_kwargs')}): {' '.join(str(exc).split())[:300]}") from None
     return PPOPolicy(model, meta, name=f"ppo-{meta['mode']}")
+
+
+def check_weights(state: Any, policy, path: Path) -> None:
+    """The state dict of ``policy.pth`` holds exactly the tensors of ``policy``, each of its shape
+    and dtype (a complex or integer tensor is refused, not cast), finite, at most MAX_WEIGHT in
+    magnitude; integer buffers (the anchored policy's indices) equal the metadata's.  ValueError."""
+    import torch
+
+    expected = policy.state_dict()
+    if not isinstance(state, dict) or set(state) != set(expected):
+        got = sorted(map(str, state))[:20] if isinstance(state, dict) else type(state).__name__
+        raise ValueError(f"{path}: policy.pth must hold the tensors {sorted(expected)[:20]} of the policy its metadata "
+                         f"describes, has {got}")
+    for key, like in expected.items():
+        value = state[key]
+        if not isinstance(value, torch.Tensor):
+            raise ValueError(f"{path}: policy.pth {key} must be a tensor, has {type(value).__name__}")
+        if value.dtype != like.dtype or tuple(value.shape) != tuple(like.shape):
+            raise ValueError(f"{path}: policy.pth {key} is a {value.dtype} tensor of shape {tuple(value.shape)}; the policy "
+                             f"its metadata describes has {like.dtype} of shape {tuple(like.shape)}")
+        if value.is_floating_point():
+            if not torch.isfinite(value).all():
+                raise ValueError(f"{path}: policy.pth {key} holds non-finite weights (NaN or infinity)")
+            if value.numel() and value.abs().max().item() > MAX_WEIGHT:
+                raise ValueError(f"{path}: policy.pth {key} holds weights beyond {MAX_WEIGHT:g} in magnitude "
+                                 f"(largest {value.abs().max().item():.3g})")
+        elif not torch.equal(value, like):
+            raise ValueError(f"{path}: policy.pth {key} differs from the metadata's ({like.tolist()})")
 
 
 def shipped_model(mode: str) -> Path:

@@ -38,7 +38,6 @@ import csv
 import io
 import json
 import os
-import pickle
 import random
 import shlex
 import shutil
@@ -56,13 +55,17 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
+from quad_env._files import read_bounded, read_json_object
 from quad_env.envs.sb3 import QuadFLCSB3VecEnv
 from quad_env.scenarios import TaskDistribution
 from train.config import ANCHORED_POLICY, TrainConfig, check_hyperparams, env_kwargs, learning_rate, policy_class_name, policy_kwargs
 from train.evaluate import Contender, Episode, episode_set, evaluate, summarize
 from train.features import raw_adapter, wrap_train_env
+from train.limits import check_run_resources
 from train.models import PPOPolicy, atomic_write_bytes, library_versions, obs_stats, save_model
 from train.policies import AnchoredMlpPolicy, sync_anchor
+from train.resume_checks import DERIVED_BATCH_ARRAYS, SCRATCH_BATCH_ARRAYS, CheckpointError, read_checkpoint
+from train.rundir import RunLock
 
 CHECKPOINT_DIR = "checkpoints"
 CHECKPOINT_FORMAT = 1
@@ -318,20 +321,20 @@ def rotate_checkpoints(run_dir: Path, keep: int) -> list[Path]:
     return deleted
 
 
-def load_checkpoint(path: Path, model: PPO) -> dict[str, Any]:
-    """Put the checkpoint at ``path`` back into ``model`` (built by :func:`build_model` for the run)
-    and its envs, by assignment; returns the callback state.  Unpickles nothing."""
+def load_checkpoint(path: Path, model: PPO, config: TrainConfig, hp: dict[str, Any]) -> dict[str, Any]:
+    """Put the checkpoint at ``path`` back into ``model`` (built by :func:`build_model` for the run
+    of ``config`` and ``hp``) and its envs, by assignment; returns the callback state.  Unpickles
+    nothing, and assigns nothing before every file, array and number of the checkpoint has been
+    checked against the run (:func:`train.resume_checks.read_checkpoint`; CheckpointError)."""
     path = Path(path)
     missing = [name for name in CHECKPOINT_FILES if not (path / name).is_file()]
     if missing:
         raise FileNotFoundError(f"{path} is not a checkpoint folder (missing {missing})")
-    state = json.loads((path / "state.json").read_text())
-    if state.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path}: checkpoint format {state.get('format')!r}; this version reads format {CHECKPOINT_FORMAT}")
-    with np.load(path / "arrays.npz", allow_pickle=False) as npz:
-        arrays = {k: npz[k] for k in npz.files}
-    model.policy.load_state_dict(torch.load(path / "policy.pth", map_location=model.device, weights_only=True))
-    model.policy.optimizer.load_state_dict(torch.load(path / "optimizer.pth", map_location=model.device, weights_only=True))
+    vecnorm, raw = _vec_envs(model)
+    ckpt = read_checkpoint(path, model, config, hp, vecnorm, raw)
+    state, arrays = ckpt.state, ckpt.arrays
+    model.policy.load_state_dict(ckpt.policy)
+    model.policy.optimizer.load_state_dict(ckpt.optimizer)
     model.num_timesteps = int(state["num_timesteps"])
     m = state["model"]
     model._n_updates, model._episode_num = m["_n_updates"], m["_episode_num"]
@@ -341,25 +344,23 @@ def load_checkpoint(path: Path, model: PPO) -> dict[str, Any]:
     for key in ("_last_obs", "_last_episode_starts", "_last_original_obs"):
         setattr(model, key, arrays.get(f"model.{key}"))
 
-    vecnorm, raw = _vec_envs(model)
     venv = raw.venv
     batch = venv._batch
     current = _batch_arrays(batch)
-    saved = {k.removeprefix("batch."): v for k, v in arrays.items() if k.startswith("batch.")}
-    if set(saved) != set(current):
-        raise ValueError(f"{path}: the env batch's arrays {sorted(saved)} do not match this version's {sorted(current)}")
-    for key, value in saved.items():
+    for key, value in arrays.items():
+        key = key.removeprefix("batch.")
+        if key not in current or key in DERIVED_BATCH_ARRAYS or key in SCRATCH_BATCH_ARRAYS:
+            continue  # (the config's own arrays stay; the kernels rebuild their scratch: see reload below)
         restored = np.array(value, dtype=current[key].dtype)  # (a copy: the stored arrays are the npz's)
         restored.flags.writeable = current[key].flags.writeable
         setattr(batch, key, restored)
+    batch.reload[:] = True  # (every env's parameters and trajectory go into the kernels' scratch again)
     raw._ep_return, raw._ep_length = arrays["env.ep_return"].copy(), arrays["env.ep_length"].copy()
     venv._autoreset = arrays["env.autoreset"].copy()
     raw._t_start = state["env"]["t_start"]
     venv._has_reset = state["env"]["has_reset"]["vector"]
     if hasattr(raw, "_has_reset"):  # (the adapter refuses to step before a reset)
         raw._has_reset = state["env"]["has_reset"]["adapter"]
-    if len(state["env"]["generators"]) != len(venv._rngs):
-        raise ValueError(f"{path}: {len(state['env']['generators'])} env generators for {len(venv._rngs)} envs")
     for rng, gen_state in zip(venv._rngs, state["env"]["generators"]):
         rng.bit_generator.state = gen_state
     venv._generator_list = None  # (the typed list of the compiled resets is built again from them)
@@ -385,9 +386,16 @@ def load_checkpoint(path: Path, model: PPO) -> dict[str, Any]:
 
 
 # 3. the run record ----------------------------------------------------------------------------------
+def _run_record(path: Path) -> dict[str, Any]:
+    record = read_json_object(path, "run record", RUN_FILE_BYTES)
+    if not isinstance(record.get("sessions"), list):
+        raise ValueError(f"{path}: the run record must hold a list of sessions")
+    return record
+
+
 def record_session(run_dir: Path, config: TrainConfig, event: str, **extra) -> None:
     path = run_dir / "run.json"
-    record = json.loads(path.read_text()) if path.exists() else {"seed": config.seed, "mode": config.mode, "sessions": []}
+    record = _run_record(path) if path.exists() else {"seed": config.seed, "mode": config.mode, "sessions": []}
     record["sessions"].append({"event": event, "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
                                "command": shlex.join(sys.argv), "versions": library_versions(), **extra})
     atomic_write_bytes(path, (json.dumps(record, indent=2) + "\n").encode())
@@ -395,7 +403,9 @@ def record_session(run_dir: Path, config: TrainConfig, event: str, **extra) -> N
 
 def update_last_session(run_dir: Path, **extra) -> None:
     path = run_dir / "run.json"
-    record = json.loads(path.read_text())
+    record = _run_record(path)
+    if not record["sessions"] or not isinstance(record["sessions"][-1], dict):
+        raise ValueError(f"{path}: the run record has no session to update")
     record["sessions"][-1].update(extra)
     atomic_write_bytes(path, (json.dumps(record, indent=2) + "\n").encode())
 
@@ -427,13 +437,22 @@ class TrainingInterrupted(KeyboardInterrupt):
 def train(config: TrainConfig) -> Path:
     """Train a new run in ``config.run_dir`` (which must not hold a run yet); returns the model path.
 
-    Everything that can refuse the run (the config, the hyperparameters, the envs, the model and
-    the reference evaluation) happens before the run directory is created."""
+    The run folder is locked first (:class:`train.rundir.RunLock`: one writer per run folder,
+    RunDirInUse for a second one) and stays locked until the run ends.  Everything that can
+    refuse the run (the config, the hyperparameters, their resource bounds, the envs, the model
+    and the reference evaluation) happens before anything is written in it; a refused run leaves
+    no folder behind."""
+    with RunLock(config.run_dir):
+        return _train(config)
+
+
+def _train(config: TrainConfig) -> Path:
     run_dir = config.run_dir
     if (run_dir / "config.json").exists():
         raise FileExistsError(f"{run_dir} already holds a run; resume it (quadflc train --resume {run_dir}) "
                               "or pick another --run-dir")
     hp = config.hyperparams()
+    check_run_resources(config, hp, f"hyperparameters of mode {config.mode!r}")
     env = make_train_env(config.mode, hp, config.seed)
     model = build_model(config, hp, env)
     callback = TrainingCallback(run_dir, config, hp)
@@ -445,19 +464,56 @@ def train(config: TrainConfig) -> Path:
 
 
 class RunSetupError(ValueError):
-    """A run that cannot be resumed as stored (its config, hyperparameters or checkpoint)."""
+    """A run that cannot be resumed as stored (its config, hyperparameters or checkpoint):
+    ``"cannot resume: FILE: what is wrong"``."""
+
+
+#: the largest config.json and hyperparams.yml of a run read on resume (bytes)
+RUN_FILE_BYTES = 1 << 20
+
+
+def read_run_files(run_dir: Path) -> tuple[TrainConfig, dict[str, Any]]:
+    """The TrainConfig of ``run_dir/config.json`` and the hyperparameters of
+    ``run_dir/hyperparams.yml``, checked as a new run's are; RunSetupError naming the file."""
+    file = run_dir / "config.json"
+    try:
+        data = read_json_object(file, "run config", RUN_FILE_BYTES)
+        config = TrainConfig.from_dict(data)
+        config.run_dir = run_dir
+        file = run_dir / "hyperparams.yml"
+        try:
+            text = read_bounded(file, RUN_FILE_BYTES, "hyperparameter file").decode("utf-8")
+            hp = yaml.safe_load(text)
+        except OSError as exc:
+            raise ValueError(f"cannot be read ({exc.strerror or exc})") from None
+        except (UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise ValueError(f"not a hyperparameter file ({' '.join(str(exc).split())[:300]})") from None
+        if not isinstance(hp, dict) or not isinstance(hp.get(config.mode), dict):
+            raise ValueError(f"must hold a mapping of the run's mode {config.mode!r}")
+        hp = hp[config.mode]
+        check_hyperparams(config.mode, hp, f"[{config.mode}]")
+        check_run_resources(config, hp, f"[{config.mode}]")
+    except (ValueError, TypeError, KeyError) as exc:
+        message = " ".join(str(exc).split()).removeprefix(f"{file}: ")
+        raise RunSetupError(f"cannot resume: {file}: {message}") from exc
+    return config, hp
 
 
 def resume(run_dir: Path | str, checkpoint: Path | None = None) -> Path:
-    """Continue the run in ``run_dir`` from its latest checkpoint up to its total budget."""
+    """Continue the run in ``run_dir`` from its latest checkpoint up to its total budget.
+
+    The run folder is locked first, as by :func:`train`.  The checkpoint is checked whole against
+    the run before anything of it is used (:mod:`train.resume_checks`); a refused one is a
+    RunSetupError ``"cannot resume: FILE: what is wrong"``."""
     run_dir = Path(run_dir)
-    try:
-        config = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
-        config.run_dir = run_dir
-        hp = yaml.safe_load((run_dir / "hyperparams.yml").read_text())[config.mode]
-        check_hyperparams(config.mode, hp, f"{run_dir / 'hyperparams.yml'} [{config.mode}]")
-    except (ValueError, TypeError, KeyError) as exc:
-        raise RunSetupError(f"{run_dir}: cannot resume: {' '.join(str(exc).split())}") from exc
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"{run_dir}: no such run folder")
+    with RunLock(run_dir, create=False):
+        return _resume(run_dir, checkpoint)
+
+
+def _resume(run_dir: Path, checkpoint: Path | None) -> Path:
+    config, hp = read_run_files(run_dir)
     checkpoint = checkpoint or latest_checkpoint(run_dir)
     if checkpoint is None:
         pickles = sorted(p.name for p in (run_dir / CHECKPOINT_DIR).glob("ckpt_*.pkl"))
@@ -468,9 +524,9 @@ def resume(run_dir: Path | str, checkpoint: Path | None = None) -> Path:
     env = make_train_env(config.mode, hp, config.seed)
     model = build_model(config, hp, env)
     try:
-        cb_state = load_checkpoint(checkpoint, model)
-    except (ValueError, TypeError, KeyError, RuntimeError, pickle.UnpicklingError) as exc:  # (torch refuses a pickle)
-        raise RunSetupError(f"{checkpoint}: cannot resume from it: {' '.join(str(exc).split())[:500]}") from exc
+        cb_state = load_checkpoint(checkpoint, model, config, hp)
+    except CheckpointError as exc:
+        raise RunSetupError(f"cannot resume: {exc}") from exc
     callback = TrainingCallback(run_dir, config, hp, cb_state)
     record_session(run_dir, config, "resume", checkpoint=checkpoint.name, from_timesteps=int(model.num_timesteps))
     remaining = hp["total_timesteps"] - model.num_timesteps

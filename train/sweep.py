@@ -58,6 +58,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from quad_env._files import atomic_write_text, read_bounded
 from quad_env.threads import apply_cpu_grant
 from train.config import HYPERPARAMS_FILE, MODES, load_hyperparams
 from train.rllib import granted_cpus
@@ -134,31 +135,51 @@ class SweepSpec:
         if not isinstance(self.space, dict):
             raise TypeError(f"space must be a mapping of dotted keys to values or distributions, got {type(self.space).__name__}")
         for key, value in self.space.items():
-            if key not in RUN_KEYS and not key.startswith(SPACE_PREFIXES):
+            if not isinstance(key, str) or (key not in RUN_KEYS and not key.startswith(SPACE_PREFIXES)):
                 raise ValueError(f"space key {key!r} is not one of {RUN_KEYS} nor starts with one of {SPACE_PREFIXES}")
             if key.startswith("log2_gu."):
                 from quad_env.cascade import LOOPS
 
                 _check_choice(f"the loop of space key {key!r}", key.split(".", 1)[1], LOOPS)
-            _distribution(key, value)  # (checks it)
+            candidates(key, value)  # (checks its form)
         if any(_is_grid(v) for v in self.space.values()) and self.searcher["type"] != "basic":
             raise ValueError(f"grid values need searcher type 'basic' (Tune's grid search), got {self.searcher['type']!r}")
         self.hyperparams_file = Path(self.hyperparams_file)
+        check_name(self.name)
+        if not self.space:
+            raise ValueError("a sweep needs a space: at least one key to search (see train/sweeps/*.yml)")
+        check_trial(self.trainable, self.trial)
+        check_space_values(self)
 
     @classmethod
     def from_yaml(cls, path: Path | str) -> SweepSpec:
+        """The sweep of the YAML file ``path``, checked whole (the __post_init__ checks, the env
+        kwargs through the env's validation, PPO's settings and the run's resource bounds) before
+        Ray is started; every failure is a one-line ValueError naming the file."""
         path = Path(path)
-        data = yaml.safe_load(path.read_text())
+        try:
+            text = read_bounded(path, MAX_SWEEP_FILE_BYTES, "sweep file").decode("utf-8")
+            data = yaml.safe_load(text)
+        except OSError as exc:
+            raise ValueError(f"{path}: cannot read the sweep file ({exc.strerror or exc})") from None
+        except (UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise ValueError(f"{path}: not a YAML sweep file ({' '.join(str(exc).split())[:300]})") from None
         if not isinstance(data, dict):
             raise ValueError(f"{path}: a sweep file is a mapping (name, trainable, space, searcher, scheduler, ...)")
         allowed = {f for f in cls.__dataclass_fields__}
         unknown = set(data) - allowed
         if unknown:
-            raise ValueError(f"{path}: unknown keys {sorted(unknown)}; valid: {sorted(allowed)}")
-        if "hyperparams_file" in data and not Path(data["hyperparams_file"]).is_absolute():
+            raise ValueError(f"{path}: unknown keys {sorted(map(str, unknown))}; valid: {sorted(allowed)}")
+        if isinstance(data.get("hyperparams_file"), str) and not Path(data["hyperparams_file"]).is_absolute():
             data["hyperparams_file"] = path.parent / data["hyperparams_file"]
         data.setdefault("name", path.stem)
-        return cls(**data)
+        for key in ("searcher", "scheduler", "trial", "space"):
+            if key in data and not isinstance(data[key], dict):
+                raise ValueError(f"{path}: {key} must be a mapping, got {str(data[key])[:100]}")
+        try:
+            return cls(**data)
+        except (ValueError, TypeError, KeyError) as exc:
+            raise ValueError(f"{path}: {' '.join(str(exc).split())}") from None
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -167,7 +188,7 @@ class SweepSpec:
 
     def param_space(self) -> dict[str, Any]:
         """Tune's search space of the sweep (keys as in the file)."""
-        return {key: _distribution(key, value) for key, value in self.space.items()}
+        return {key: _domain(value) for key, value in self.space.items()}
 
 
 def _check_choice(name: str, value: Any, allowed: tuple) -> None:
@@ -179,24 +200,144 @@ def _is_grid(value: Any) -> bool:
     return isinstance(value, dict) and set(value) == {"grid"}
 
 
-def _distribution(key: str, value: Any):
-    """The Tune domain of one space entry (a plain value stays fixed)."""
-    from ray import tune
-
+def candidates(key: str, value: Any) -> list[Any]:
+    """The values a space entry can give a trial, as far as they bound it: a fixed value, every
+    ``choice`` or ``grid`` value, the ends and the middle of a ``uniform``/``loguniform`` range (as
+    floats, as Tune samples them) and the lowest and highest ``randint`` (hi excluded).  ValueError
+    for an entry of another form."""
     if not isinstance(value, dict):
-        return value
+        return [value]
     if len(value) != 1 or next(iter(value)) not in DISTRIBUTIONS:
         raise ValueError(f"space[{key!r}] must be a value or one of {DISTRIBUTIONS} as {{name: args}}, got {value!r}")
     kind, args = next(iter(value.items()))
     if kind in ("choice", "grid"):
         if not isinstance(args, list) or not args:
             raise ValueError(f"space[{key!r}].{kind} must be a non-empty list of values, got {args!r}")
-        return tune.choice(args) if kind == "choice" else tune.grid_search(args)
-    if not (isinstance(args, list) and len(args) == 2 and all(isinstance(a, (int, float)) for a in args) and args[0] < args[1]):
-        raise ValueError(f"space[{key!r}].{kind} must be [low, high] with low < high, got {args!r}")
+        return list(args)
+    if not (isinstance(args, list) and len(args) == 2 and all(_finite_number(a) for a in args) and args[0] < args[1]):
+        raise ValueError(f"space[{key!r}].{kind} must be [low, high] (finite numbers) with low < high, got {args!r}")
     if kind == "loguniform" and args[0] <= 0:
         raise ValueError(f"space[{key!r}].loguniform needs low > 0, got {args!r}")
+    if kind == "randint":
+        if not all(isinstance(a, int) for a in args):
+            raise ValueError(f"space[{key!r}].randint must be [low, high] integers, got {args!r}")
+        return [args[0], args[1] - 1]
+    return [float(args[0]), float(args[1]), (args[0] + args[1]) / 2]  # (Tune samples floats)
+
+
+def _finite_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _domain(value: Any):
+    """The Tune domain of one (checked) space entry; a plain value stays fixed."""
+    from ray import tune
+
+    if not isinstance(value, dict):
+        return value
+    kind, args = next(iter(value.items()))
+    if kind == "choice":
+        return tune.choice(args)
+    if kind == "grid":
+        return tune.grid_search(args)
     return {"uniform": tune.uniform, "loguniform": tune.loguniform, "randint": tune.randint}[kind](*args)
+
+
+#: the largest sweep file read (bytes)
+MAX_SWEEP_FILE_BYTES = 1 << 20
+#: the largest |log2_gu| of a gain sweep (a factor of about a million on a gain)
+LOG2_GU_MAX = 20.0
+
+
+def check_name(name: Any) -> None:
+    """A sweep's name is one folder name: its experiment stays inside the storage folder."""
+    if not isinstance(name, str) or not name or name in (".", "..") or any(c in name for c in "/\\\0") or name.startswith("."):
+        raise ValueError(f"name must be a folder name (no '/', '\\', leading '.', '..' or NUL; the experiment goes in "
+                         f"STORAGE/NAME), got {name!r}")
+    if len(name.encode()) > 200:
+        raise ValueError(f"name must be at most 200 bytes (a folder name), got {len(name.encode())}")
+
+
+def check_trial(trainable: str, trial: dict[str, Any]) -> None:
+    """The fixed settings of every trial, each in its range."""
+    from quad_env.envs.config import MAX_DECIMATION, MAX_NUM_ENVS
+    from train.limits import MAX_EVAL_EPISODES
+
+    def integer(key: str, low: int, high: int, optional: bool = False) -> None:
+        v = trial.get(key)
+        if optional and v is None:
+            return
+        if isinstance(v, bool) or not isinstance(v, int) or not low <= v <= high:
+            raise ValueError(f"trial.{key} must be an integer in [{low:,}, {high:,}]{' or null' if optional else ''}, got {v!r}")
+
+    integer("eval_episodes", 1, MAX_EVAL_EPISODES)
+    integer("eval_seed", 0, 2**63 - 1)
+    if trainable == "ppo":
+        integer("total_timesteps", 1, 10**12)
+        integer("report_every", 1, 10**12)
+        integer("num_envs", 1, MAX_NUM_ENVS, optional=True)
+    else:
+        from quad_env.scenarios import PAPER_SCENARIOS
+        from train.evaluate import TASKS
+
+        _check_choice("trial.task", trial.get("task"), (*PAPER_SCENARIOS, *TASKS))
+        integer("decimation", 1, MAX_DECIMATION)
+
+
+def check_space_values(spec: SweepSpec) -> None:
+    """Every value the space can give a trial (:func:`candidates`) checked as the trial would use it,
+    before Ray starts: ``seed`` an integer >= 0, ``mode`` a control mode, ``num_envs`` and the
+    ``ppo.``/``env.`` keys applied to the mode's hyperparameters and checked by the project's own
+    checks (train.config.check_hyperparams: the env kwargs through the env's validation, PPO's and
+    VecNormalize's kwargs; train.limits: PPO's ranges and the run's resource bounds), each value
+    alone and all first values together; the ``log2_gu.`` keys as the FLC gains of the trial's env."""
+    from quad_env._validation import check_seed
+
+    space = {key: candidates(key, value) for key, value in spec.space.items()}
+    for value in space.get("seed", []):
+        try:
+            check_seed("space['seed']", value)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{exc} (a trial's seed; use choice or randint)") from None
+    if spec.trainable == "flc-gains":
+        _check_gain_values(spec, space)
+        return
+    modes = space.get("mode", [spec.mode])
+    for mode in modes:
+        _check_choice("space['mode']", mode, MODES)
+    first = {key: values[0] for key, values in space.items()}
+    for mode in modes:
+        trials = [(f"space[{key!r}] = {value!r}", {**first, key: value}) for key, values in space.items() for value in values]
+        for where, config in [(f"space (first values) {first}", first), *trials]:
+            _check_ppo_trial(spec, {**config, "mode": mode}, where)
+
+
+def _check_ppo_trial(spec: SweepSpec, config: dict[str, Any], where: str) -> None:
+    from train.config import TrainConfig, check_hyperparams
+    from train.limits import check_run_resources
+
+    where = f"{where}, mode {config['mode']!r}"
+    try:
+        mode, _, hp = trial_hyperparams(spec.to_dict(), {k: v for k, v in config.items() if k != "seed"})
+    except (TypeError, AttributeError) as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    if isinstance(hp.get("num_envs"), float) or isinstance(config.get("num_envs"), float):
+        raise ValueError(f"{where}: num_envs must be an integer")
+    check_hyperparams(mode, hp, where)
+    check_run_resources(TrainConfig(mode=mode, eval_episodes=int(spec.trial["eval_episodes"])), hp, where)
+
+
+def _check_gain_values(spec: SweepSpec, space: dict[str, list[Any]]) -> None:
+    from quad_env.envs.env import QuadFLCEnv
+
+    for key, values in space.items():
+        if not key.startswith("log2_gu."):
+            raise ValueError(f"space key {key!r}: a flc-gains sweep searches log2_gu.<loop> keys only")
+        for value in values:
+            if not (_finite_number(value) and abs(value) <= LOG2_GU_MAX):
+                raise ValueError(f"space[{key!r}] values must be numbers in [-{LOG2_GU_MAX:g}, {LOG2_GU_MAX:g}], got {value!r}")
+            gains = trial_gains({key: value})
+            QuadFLCEnv(control="gains", decimation=int(spec.trial["decimation"]), base_gains=gains.as_array())
 
 
 # 2. a trial's settings from its sampled configuration --------------------------------------------------
@@ -301,7 +442,7 @@ def _snapshot(run_dir: Path, state: dict[str, Any]) -> Path:
             if attempt == 4:
                 raise
             time.sleep(0.2)
-    (snap / "sweep_state.json").write_text(json.dumps(state) + "\n")
+    atomic_write_text(snap / "sweep_state.json", json.dumps(state) + "\n")
     return snap
 
 
@@ -322,7 +463,7 @@ def ppo_trial(config: dict[str, Any], spec: dict[str, Any]) -> None:
     mode, seed, hp = trial_hyperparams(spec, config)
     work = Path(tempfile.mkdtemp(prefix="ppo-", dir=Path.cwd()))
     hp_file = work / "sweep_hyperparams.yml"
-    hp_file.write_text(yaml.safe_dump({mode: hp}, sort_keys=False))
+    atomic_write_text(hp_file, yaml.safe_dump({mode: hp}, sort_keys=False))
     run_dir = work / "run"
     every = int(t["report_every"])
     train_config = TrainConfig(mode=mode, seed=seed, run_dir=run_dir, hyperparams_file=hp_file, eval_episodes=int(t["eval_episodes"]),
@@ -437,6 +578,20 @@ class SweepResult:
     def best(self) -> dict[str, Any]:
         return self.rows[0]
 
+    @property
+    def failed(self) -> list[dict[str, Any]]:
+        """The rows of the trials that raised."""
+        return [r for r in self.rows if r["status"] == "error"]
+
+    @property
+    def all_failed(self) -> bool:
+        """No trial finished without an error (the sweep produced nothing: its command exits non-zero)."""
+        return len(self.failed) == len(self.rows)
+
+    def failure_summary(self) -> str:
+        first = next((r.get("_error") for r in self.failed if r.get("_error")), "no error text")
+        return f"every trial failed ({len(self.rows)} of {len(self.rows)}); the first error: {first}"
+
 
 def run_sweep(spec: SweepSpec, storage: Path | str = "runs/sweeps", address: str | None = None, resume: bool = False,
               num_cpus: int | None = None, verbose: int = 1) -> SweepResult:
@@ -446,10 +601,12 @@ def run_sweep(spec: SweepSpec, storage: Path | str = "runs/sweeps", address: str
     import ray
     from ray import tune
 
+    storage = Path(storage).resolve()
+    experiment_dir = experiment_folder(spec, storage)
+    if resume:
+        check_restorable(experiment_dir)
     if not ray.is_initialized():
         ray.init(address=address, num_cpus=num_cpus)
-    storage = Path(storage).resolve()
-    experiment_dir = storage / spec.name
     trainable = _trainable(spec)
     if resume:
         if not tune.Tuner.can_restore(str(experiment_dir)):
@@ -471,6 +628,40 @@ def run_sweep(spec: SweepSpec, storage: Path | str = "runs/sweeps", address: str
     return SweepResult(experiment_dir, rows, files)
 
 
+def experiment_folder(spec: SweepSpec, storage: Path) -> Path:
+    """``storage/name``, which must lie inside ``storage`` (a name with ``..`` or a symlink out is refused)."""
+    storage = Path(storage).resolve()
+    check_name(spec.name)
+    folder = (storage / spec.name).resolve()
+    if folder.parent != storage:
+        raise ValueError(f"the experiment folder of sweep {spec.name!r} resolves to {folder}, outside the storage folder {storage}")
+    return folder
+
+
+#: Tune's pickled state in an experiment folder, which Tuner.restore unpickles
+TUNER_STATE = "tuner.pkl"
+
+
+def check_restorable(experiment_dir: Path) -> None:
+    """``resume`` unpickles Ray's own state (``tuner.pkl``, with the trainable and the searcher):
+    anyone who can write it can run code in this process.  Refuse (PermissionError) an experiment
+    folder, or a ``tuner.pkl``, owned by another user or writable by others; a missing one is
+    left to Tune's own message."""
+    from quad_env._files import private_dir_problem, private_file_problem
+
+    if not experiment_dir.exists():
+        return
+    problem = private_dir_problem(experiment_dir)
+    if problem is None and (experiment_dir / TUNER_STATE).exists():
+        problem = private_file_problem(experiment_dir / TUNER_STATE)
+        where = experiment_dir / TUNER_STATE
+    else:
+        where = experiment_dir
+    if problem is not None:
+        raise PermissionError(f"{where} {problem}: --resume unpickles Ray's state from it, which runs code; resume only "
+                              "your own sweeps (chmod go-w, or copy the experiment into a folder of your own)")
+
+
 def ranked_rows(grid, spec: SweepSpec) -> list[dict[str, Any]]:
     """One row per trial with its configuration and last result, best (lowest ``ise_position``) first;
     trials without a result last."""
@@ -483,7 +674,7 @@ def ranked_rows(grid, spec: SweepSpec) -> list[dict[str, Any]]:
                      **config, "env_steps": m.get("env_steps"), METRIC: m.get(METRIC), "rmse_position": m.get("rmse_position"),
                      "failure_rate": m.get("failure_rate"), "iterations": m.get("training_iteration"),
                      "resumed_from_env_steps": m.get("resumed_from_env_steps"), "node_id": m.get("node_id"),
-                     "_metrics": m})
+                     "_metrics": m, "_error": None if not result.error else " ".join(str(result.error).split())[:500]})
     return sorted(rows, key=lambda r: (r[METRIC] is None, r[METRIC] if r[METRIC] is not None else 0.0))
 
 
@@ -502,11 +693,12 @@ def write_outputs(experiment_dir: Path, spec: SweepSpec, rows: list[dict[str, An
              "| rank | " + " | ".join(table_cols) + " |", "|---:|" + "---|" * len(table_cols)]
     lines += [f"| {i + 1} | " + " | ".join(_fmt(r.get(c)) for c in table_cols) + " |" for i, r in enumerate(rows)]
     files = {"table_md": experiment_dir / "results.md", "table_csv": experiment_dir / "results.csv"}
-    files["table_md"].write_text("\n".join(lines) + "\n")
-    with files["table_csv"].open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=["rank", *columns], extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows({"rank": i + 1, **r} for i, r in enumerate(rows))
+    atomic_write_text(files["table_md"], "\n".join(lines) + "\n")
+    buf = io.StringIO(newline="")
+    writer = csv.DictWriter(buf, fieldnames=["rank", *columns], extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows({"rank": i + 1, **r} for i, r in enumerate(rows))
+    atomic_write_text(files["table_csv"], buf.getvalue())
     best = next((r for r in rows if r[METRIC] is not None), None)
     if best is None:
         return files
@@ -518,7 +710,7 @@ def write_outputs(experiment_dir: Path, spec: SweepSpec, rows: list[dict[str, An
                   f"# after {best['env_steps']} env steps.  Train with it: TrainConfig(mode={mode!r}, seed={seed}, "
                   "hyperparams_file=<this file>).\n")
         files["best"] = experiment_dir / "best_hyperparams.yml"
-        files["best"].write_text(header + yaml.safe_dump({mode: copy.deepcopy(hp)}, sort_keys=False))
+        atomic_write_text(files["best"], header + yaml.safe_dump({mode: copy.deepcopy(hp)}, sort_keys=False))
     else:
         from baselines.fuzzy import FLCGains
 
@@ -541,6 +733,8 @@ def main(argv: list[str] | None = None) -> None:
     print(result.files["table_md"].read_text())
     for key, path in result.files.items():
         print(f"{key}: {path}")
+    if result.all_failed:
+        raise SystemExit(f"python -m train.sweep: {result.failure_summary()}")
 
 
 if __name__ == "__main__":

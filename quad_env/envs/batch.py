@@ -336,6 +336,23 @@ class EnvBatch:
         return dict(zip(EPISODE_METRICS, table))
 
 
+#: Python objects of one env beyond its batch's arrays (its generator, typed-list entry, object-array
+#: entries and the vector env's per-env arrays; measured: 8.5 kB per env of a default vector env
+#: of 20,000, of which 3.3 kB are the batch's arrays)
+OBJECT_BYTES_PER_ENV = 6 * 1024
+
+
+def batch_bytes(config: EnvConfig, n: int) -> int:
+    """The estimated memory (bytes) of ``n`` envs of ``config`` in a vector env: the arrays of an
+    EnvBatch (from their shapes in a one-env batch; the kernels' scratch per block of BLOCK envs)
+    plus OBJECT_BYTES_PER_ENV each.  Nothing of ``n`` envs is allocated."""
+    from quad_env.core import BLOCK
+
+    one = EnvBatch(config, 1)
+    arrays = sum(v.nbytes for k, v in vars(one).items() if isinstance(v, np.ndarray) and k != "scratch")
+    return int(n * (arrays + OBJECT_BYTES_PER_ENV) + -(-n // BLOCK) * one.scratch.nbytes)
+
+
 def reward_lower_bound(config: EnvConfig, episode_duration: float) -> float:
     """The lowest reward one env step can return, for an episode of ``episode_duration`` s: every
     dt of the step at its caps (position error at ``max_position_error``, yaw error pi, effort

@@ -206,7 +206,7 @@ class QuadFLCEnv(gym.Env):
     # gymnasium API ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         # (checked before anything changes: a failed reset neither reseeds nor touches the env)
-        check_seed("seed", seed)
+        seed = check_seed("seed", seed)  # (a NumPy integer becomes the int gymnasium's seeding takes)
         check_reset_options(options, RESET_OPTIONS, self.config.dt)
         super().reset(seed=seed)
         self._batch.reset_env(0, self.np_random, options)

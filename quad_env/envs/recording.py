@@ -8,13 +8,19 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import VectorWrapper
 
-from quad_env._validation import check_integer
+from quad_env._validation import check_integer, check_memory
 from quad_env.core import TRACE_SIZE
 from quad_env.disturbance import Disturbance
 from quad_env.envs.batch import EPISODE_METRICS, NONFINITE_ACTION_REASON
 from quad_env.envs.vector import QuadFLCVectorEnv
 from quad_env.simulate import FlightLog, compute_metrics
 from quad_env.trajectory import SineSum, reference_table
+
+
+#: the most dt steps of one recorded flight, and the memory each takes while recorded and logged
+#: (bytes; measured: 11.5 GB for a flight of 10,000,000 dt steps)
+MAX_RECORDED_STEPS = 2_000_000
+RECORDED_BYTES_PER_STEP = 1200
 
 
 class FlightRecorder(VectorWrapper):
@@ -34,6 +40,9 @@ class FlightRecorder(VectorWrapper):
       failure-charged ISE, effort, ...) and ``metrics["termination_reason"]``.
     * A flight that left the limits ends at the ``dt`` step that left them, with ``diverged_at``
       set; a flight ended by a non-finite action ends at the last state reached.
+    * A reset whose episodes are longer than :data:`MAX_RECORDED_STEPS` dt steps (a tiny ``dt``),
+      or would all together take more memory than is available, raises ValueError before
+      anything is recorded.
 
     Args:
         env: a :class:`QuadFLCVectorEnv` (``gym.make_vec("QuadFLC-v0", vectorization_mode="vector_entry_point")``
@@ -66,6 +75,7 @@ class FlightRecorder(VectorWrapper):
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
+        self._check_size()
         self._recording = [_Recording(self._batch, i) for i in range(self.num_envs)]
         self._restart[:] = False
         return obs, info
@@ -92,6 +102,21 @@ class FlightRecorder(VectorWrapper):
         info["flight"], info["_flight"] = flights, done.copy()
         self._restart = done.copy()
         return obs, reward, terminated, truncated, info
+
+    def _check_size(self) -> None:
+        """Refuse (ValueError naming dt) episodes whose recording would exceed MAX_RECORDED_STEPS dt
+        steps, or all together the memory available, before a step is recorded."""
+        b, cfg = self._batch, self._config
+        steps = b.n_steps * cfg.decimation  # (dt steps of each env's episode)
+        longest = int(steps.max())
+        if longest > MAX_RECORDED_STEPS:
+            i = int(steps.argmax())
+            name = b.scenarios[i].name if b.scenarios[i] is not None else cfg.task.name
+            raise ValueError(f"dt = {cfg.dt:g} s: the flight of {name!r} ({longest * cfg.dt:g} s) is {longest:,} dt steps; "
+                             f"a recorded flight holds at most {MAX_RECORDED_STEPS:,} (about {RECORDED_BYTES_PER_STEP} bytes "
+                             f"each): use dt >= {longest * cfg.dt / MAX_RECORDED_STEPS:.3g} s")
+        check_memory(float(steps.sum()) * RECORDED_BYTES_PER_STEP, f"recording {self.num_envs} flights of {longest:,} dt steps",
+                     "record fewer or shorter flights, or use a longer dt")
 
     def flight(self, i: int) -> FlightLog:
         """Env ``i``'s flight since its last reset (or, once it ended, until its next one)."""

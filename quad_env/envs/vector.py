@@ -10,11 +10,16 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from quad_env._validation import MAX_EPISODE_STEPS, check_integer, check_reset_options, check_seed
-from quad_env.envs.batch import EPISODE_METRICS, RESET_OPTIONS, REWARD_TERMS, EnvBatch
+from quad_env._validation import MAX_EPISODE_STEPS, check_integer, check_memory, check_reset_options, check_seed
+from quad_env.envs.batch import EPISODE_METRICS, RESET_OPTIONS, REWARD_TERMS, EnvBatch, batch_bytes
 from quad_env.envs.config import check_num_envs
 from quad_env.envs.env import QuadFLCEnv, validate_actions
 from quad_env.threads import max_threads, numba_threads
+
+
+#: from this many envs on, the vector env compares its memory estimate with the free memory
+#: (quad_env.envs.batch.batch_bytes, quad_env._validation.check_memory) before allocating
+MEMORY_CHECK_ENVS = 4096
 
 
 class QuadFLCVectorEnv(VectorEnv):
@@ -57,6 +62,8 @@ class QuadFLCVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.render_mode = None
+        if self.num_envs >= MEMORY_CHECK_ENVS:  # (a few thousand envs fit anywhere: no estimate needed)
+            check_memory(batch_bytes(self.config, self.num_envs), f"num_envs={self.num_envs:,}", "use fewer envs")
         self._batch = EnvBatch(self.config, self.num_envs, self._generators)
         if max_episode_steps is not None:
             # gym.make_vec passes the registered limit: episodes are truncated there at the latest
@@ -81,12 +88,10 @@ class QuadFLCVectorEnv(VectorEnv):
         check_reset_options(options, RESET_OPTIONS, self.config.dt)
         if seed is None:
             seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            first = check_seed("seed", seed)
+        elif isinstance(seed, (str, bytes)) or not hasattr(seed, "__len__"):
+            first = check_seed("seed", seed)  # (one seed: the single env's rule and message)
             seeds = [first + i for i in range(self.num_envs)]
         else:
-            if isinstance(seed, (str, bytes)) or not hasattr(seed, "__len__"):
-                raise TypeError(f"seed must be an int >= 0, None or a list of {self.num_envs} seeds, got {type(seed).__name__} {seed!r}")
             seeds = [check_seed(f"seed[{i}]", s) for i, s in enumerate(seed)]
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed must be an int, None or a list of {self.num_envs} seeds, got {len(seeds)} seeds")
