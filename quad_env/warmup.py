@@ -23,8 +23,10 @@ about a second:
 
 ``scripts/setup.sh`` runs it after installing.  On a warm cache it only loads the kernels (a
 few seconds).  It prints one line per stage to stderr with its wall and CPU time.
-``tests/test_first_use.py`` checks that after it a ``quadflc`` flight, comparison and training
-compile nothing.
+``tests/test_adversarial.py`` checks that after it the flights, comparisons and training runs of
+the commands compile nothing more.
+"""
+
 from __future__ import annotations
 
 import argparse
