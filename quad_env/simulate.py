@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quad_env._validation import MAX_DURATION, check_episode_steps, check_number
+from quad_env._validation import MAX_DURATION, check_episode_steps, check_memory, check_number
 from quad_env.cascade import MEM_SIZE, CascadeSpec, error_features
 from quad_env.core import block_scratch, default_u_scale, rollout_serial
 from quad_env.disturbance import stack_terms
@@ -30,6 +30,9 @@ from quad_env.params import QuadParams, resolve_params
 from quad_env.scenarios import Scenario, get_scenario
 from quad_env.stability import check_dt
 from quad_env.trajectory import SineSum, reference_table
+
+#: the peak memory of simulate() per dt step (bytes; the log keeps about 0.3 kB of it)
+SIMULATE_BYTES_PER_STEP = 700
 
 AXES = ("x", "y", "z", "psi")
 #: a set-point axis has settled only if it stays in its band over at least this last fraction of the flight
@@ -179,7 +182,8 @@ def simulate(
     overrides the scenario's; ``metrics_from`` starts the metric window (s).  Every argument is
     checked before the flight: ``dt`` in [1e-6, 0.05] s (quad_env.stability), ``duration`` in
     (0, 1e5] s and at most 10 million dt steps (quad_env._validation.MAX_EPISODE_STEPS; a flight
-    peaks at about 0.7 kB per step), ``metrics_from`` in [0, duration).
+    peaks at about 0.7 kB per step, and is refused when that exceeds the memory available),
+    ``metrics_from`` in [0, duration).
     """
     sc = get_scenario(scenario)
     qp = resolve_params(params)
@@ -193,6 +197,7 @@ def simulate(
     if n < 1:
         raise ValueError(f"duration ({T_total} s) must be at least one step of dt ({dt} s)")
     metrics_from = check_number("metrics_from", metrics_from, low=0.0, high=T_total, high_open=True, unit="s")
+    check_memory(n * SIMULATE_BYTES_PER_STEP, f"a flight of {n:,} dt steps ({T_total:g} s at dt = {dt:g} s)", "use a longer dt")
     if isinstance(controller, type) or not (hasattr(controller, "cascade_spec") or callable(getattr(controller, "control", None))):
         raise TypeError(f"controller must be an object with cascade_spec(params) (a baselines cascade) or control(t, state, reference), "
                         f"got {controller!r}")

@@ -695,3 +695,887 @@ def test_check_number_accepts_exactly_the_real_numbers_inside_the_bounds(value, 
         assert not whole and str(exc).startswith("x must be "), (value, exc)
     else:
         assert whole and got == value and type(got) is (int if integer else float)
+
+
+# ================================================================================================
+# Round three (issue 36): shared caches, sweep state, checkpoints, run folders, writes, resources.
+# One family per item of the issue; each test failed on the code before it.
+# ================================================================================================
+import copy  # noqa: E402
+import errno  # noqa: E402
+import fcntl  # noqa: E402
+import io  # noqa: E402
+import json  # noqa: E402
+import logging  # noqa: E402
+import os  # noqa: E402
+import pickle  # noqa: E402
+import shutil  # noqa: E402
+import stat  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import zipfile  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import torch  # noqa: E402
+from click.testing import CliRunner  # noqa: E402
+
+from quad_env import _files  # noqa: E402
+from quad_env import _numba_cache  # noqa: E402
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cli(*args: str):
+    from quadflc.cli import main
+
+    return CliRunner().invoke(main, list(args))
+
+
+def _one_error_line(result) -> str:
+    """The CLI's one ``Error:`` line (no traceback)."""
+    text = result.output + (result.stderr if result.stderr_bytes is not None else "")
+    assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
+    assert "Traceback" not in text, text
+    lines = [line for line in text.splitlines() if line.startswith("Error:")]
+    assert len(lines) == 1, text
+    return lines[0]
+
+
+# --- 1. a numba cache this user owns ------------------------------------------------------------
+@pytest.fixture
+def shared_tmp(monkeypatch, tmp_path):
+    """No usable ~/.cache (a file where the folder should be), and a sticky shared temporary folder."""
+    blocker = tmp_path / "home-cache"
+    blocker.write_text("")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(blocker))
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    shared = tmp_path / "tmp"
+    shared.mkdir()
+    shared.chmod(0o1777)
+    monkeypatch.setattr(tempfile, "tempdir", str(shared))
+    return shared
+
+
+def _mode(path: Path) -> int:
+    return stat.S_IMODE(os.lstat(path).st_mode)
+
+
+def test_the_fallback_cache_folder_is_created_private(shared_tmp):
+    where = _numba_cache.cache_dir()
+    assert where == shared_tmp / f"quadflc-numba-{os.getuid()}" / _numba_cache.core_hash()
+    assert _mode(where) == _mode(where.parent) == 0o700
+
+
+@pytest.mark.parametrize("mode", [0o777, 0o775])
+def test_a_fallback_cache_folder_others_can_write_is_refused(shared_tmp, caplog, mode):
+    # another local user pre-creates the predictable folder, writable by all, and plants an index
+    planted = shared_tmp / f"quadflc-numba-{os.getuid()}"
+    (planted / _numba_cache.core_hash()).mkdir(parents=True)
+    (planted / _numba_cache.core_hash() / "core.env_step_kernel-1.py311.nbi").write_bytes(pickle.dumps(print))
+    planted.chmod(mode)
+    with caplog.at_level(logging.WARNING, logger="quad_env"):
+        where = _numba_cache.cache_dir()
+    assert planted not in where.parents and where.parent == shared_tmp  # a fresh private mkdtemp
+    assert _mode(where) == 0o700 and _files.private_dir_problem(where) is None
+    [record] = [r for r in caplog.records if "not using the numba cache folder" in r.getMessage()]
+    assert str(planted) in record.getMessage() and "writable by" in record.getMessage() and "\n" not in record.getMessage()
+
+
+def test_a_fallback_cache_folder_owned_by_another_user_is_refused(shared_tmp, monkeypatch, caplog):
+    planted = shared_tmp / f"quadflc-numba-{os.getuid()}"
+    planted.mkdir(mode=0o700)
+    real_lstat = os.lstat
+
+    def lstat(path, *args, **kwargs):  # (the folder belongs to uid + 1: simulated, no second user needed)
+        st = real_lstat(path, *args, **kwargs)
+        if Path(path) == planted:
+            return os.stat_result((st.st_mode, st.st_ino, st.st_dev, st.st_nlink, os.getuid() + 1, *st[5:10]))
+        return st
+
+    monkeypatch.setattr(_files.os, "lstat", lstat)
+    with caplog.at_level(logging.WARNING, logger="quad_env"):
+        where = _numba_cache.cache_dir()
+    assert planted not in where.parents
+    assert any("owned by another user" in r.getMessage() for r in caplog.records)
+
+
+def test_a_symlinked_cache_folder_is_refused(shared_tmp, tmp_path):
+    target = tmp_path / "elsewhere"
+    target.mkdir(mode=0o700)
+    (shared_tmp / f"quadflc-numba-{os.getuid()}").symlink_to(target)
+    where = _numba_cache.cache_dir()
+    assert target not in where.parents and where.parent == shared_tmp
+
+
+def test_the_private_folder_check():
+    with tempfile.TemporaryDirectory() as d:
+        assert _files.private_dir_problem(d) is None  # (mkdtemp: 0700)
+        os.chmod(d, 0o777)
+        assert "writable by everyone" in _files.private_dir_problem(d)
+        os.chmod(d, 0o770)
+        assert "writable by its group" in _files.private_dir_problem(d)
+        assert _files.private_dir_problem(Path(d) / "missing").startswith("cannot be read")
+
+
+# --- 2. sweep --resume loads Ray's pickled state: trusted input only --------------------------------
+def _readme_section(title: str) -> str:
+    text = (REPO_ROOT / "README.md").read_text()
+    start = text.index(f"## {title}")
+    end = text.find("\n## ", start + 1)
+    return text[start:end if end != -1 else None]
+
+
+def test_the_readme_says_sweep_resume_unpickles_rays_state():
+    section = _readme_section("Guarantees and limits")
+    safe = section[section.index("**Safe loading**"):]
+    safe = safe[:safe.find("\n* **", 1)]
+    assert "sweep" in safe and "--resume" in safe and "tuner.pkl" in safe and "trusted" in safe, safe
+
+
+def test_sweep_resume_says_so_and_refuses_an_experiment_others_can_write(tmp_path, monkeypatch):
+    from quadflc.sweep import sweep_command
+    from train.sweep import TUNER_STATE, check_restorable
+
+    assert "unpickles" in sweep_command.params[[p.name for p in sweep_command.params].index("resume")].help
+    experiment = tmp_path / "exp"
+    experiment.mkdir(mode=0o700)
+    (experiment / TUNER_STATE).write_bytes(b"")
+    os.chmod(experiment / TUNER_STATE, 0o600)
+    check_restorable(experiment)  # (one's own: fine)
+    experiment.chmod(0o777)
+    with pytest.raises(PermissionError, match="writable by everyone.*unpickles Ray's state"):
+        check_restorable(experiment)
+    experiment.chmod(0o700)
+    os.chmod(experiment / TUNER_STATE, 0o666)
+    with pytest.raises(PermissionError, match="tuner.pkl is writable by everyone"):
+        check_restorable(experiment)
+
+
+# --- 3. checkpoints are untrusted input -----------------------------------------------------------
+TINY_RUN_PPO = {"n_steps": 32, "batch_size": 64, "n_epochs": 2}
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """A tiny finished run (VecNormalize, evaluations, a checkpoint every rollout) and the model
+    built for it, as a resume builds it."""
+    from train.config import TrainConfig
+    from train.ppo import build_model, latest_checkpoint, make_train_env, read_run_files, train
+
+    config = TrainConfig(mode="gains", total_timesteps=384, num_envs=4, seed=7, eval_episodes=2, eval_freq=128,
+                         checkpoint_freq=128, keep_checkpoints=2, run_dir=tmp_path_factory.mktemp("runs") / "run",
+                         ppo_kwargs=TINY_RUN_PPO, progress_bar=False, tensorboard=False)
+    train(config)
+    config, hp = read_run_files(config.run_dir)
+    model = build_model(config, hp, make_train_env(config.mode, hp, config.seed))
+    return config, hp, model, latest_checkpoint(config.run_dir)
+
+
+def _tampered(tiny_run, tmp_path, change) -> Path:
+    """A copy of the run's latest checkpoint folder, ``change(folder)`` applied."""
+    folder = tmp_path / tiny_run[3].name
+    shutil.copytree(tiny_run[3], folder)
+    change(folder)
+    return folder
+
+
+def _npz(change):
+    def apply(folder: Path) -> None:
+        with np.load(folder / "arrays.npz") as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        change(arrays)
+        np.savez(folder / "arrays.npz", **arrays)
+    return apply
+
+
+def _state(change):
+    def apply(folder: Path) -> None:
+        state = json.loads((folder / "state.json").read_text())
+        change(state)
+        (folder / "state.json").write_text(json.dumps(state))
+    return apply
+
+
+def _tensors(name: str, change):
+    def apply(folder: Path) -> None:
+        data = torch.load(folder / name, weights_only=True)
+        change(data)
+        torch.save(data, folder / name)
+    return apply
+
+
+def _set(mapping, key, value):
+    mapping[key] = value
+
+
+def _first_weight(sd):
+    return next(k for k in sd if k.endswith("weight"))
+
+
+TAMPERED_CHECKPOINTS = {
+    # arrays.npz: the values the compiled core indexes with, and every other array
+    "step_idx 1e12": ("arrays.npz", "batch.step_idx", _npz(lambda a: a["batch.step_idx"].fill(10**12))),
+    "step_idx -1": ("arrays.npz", "batch.step_idx", _npz(lambda a: a["batch.step_idx"].fill(-1))),
+    "_all -1e6": ("arrays.npz", "batch._all", _npz(lambda a: a["batch._all"].fill(-10**6))),
+    "n_steps 1e9": ("arrays.npz", "batch.n_steps", _npz(lambda a: a["batch.n_steps"].fill(10**9))),
+    "codes 99": ("arrays.npz", "batch.codes", _npz(lambda a: a["batch.codes"].fill(99))),
+    "x shape": ("arrays.npz", "batch.x", _npz(lambda a: _set(a, "batch.x", np.zeros((4, 3))))),
+    "x float32": ("arrays.npz", "batch.x", _npz(lambda a: _set(a, "batch.x", a["batch.x"].astype(np.float32)))),
+    "x nan": ("arrays.npz", "batch.x", _npz(lambda a: a["batch.x"].fill(np.nan))),
+    "x more envs": ("arrays.npz", "batch.x", _npz(lambda a: _set(a, "batch.x", np.zeros((4000, 16))))),
+    "refs fewer rows": ("arrays.npz", "batch.refs", _npz(lambda a: _set(a, "batch.refs", a["batch.refs"][:, :2].copy()))),
+    "terms 1e6 per env": ("arrays.npz", "batch.terms", _npz(lambda a: _set(a, "batch.terms", np.zeros((4, 100_000, 11))))),
+    "terms bad kind": ("arrays.npz", "batch.terms", _npz(lambda a: a["batch.terms"].fill(7.0))),
+    "coefs 1e308": ("arrays.npz", "coefficients", _npz(lambda a: a["batch.coefs"].fill(1e308))),
+    "p negative mass": ("arrays.npz", "batch.p", _npz(lambda a: a["batch.p"].fill(-1.0))),
+    "prev_action 5": ("arrays.npz", "batch.prev_action", _npz(lambda a: a["batch.prev_action"].fill(5.0))),
+    "obs out of bounds": ("arrays.npz", "batch.obs", _npz(lambda a: a["batch.obs"].fill(1e9))),
+    "gains changed": ("arrays.npz", "batch.gains", _npz(lambda a: a["batch.gains"].fill(1e6))),
+    "user trajectories": ("arrays.npz", "batch.is_custom", _npz(lambda a: a["batch.is_custom"].fill(True))),
+    "ep_length -1": ("arrays.npz", "env.ep_length", _npz(lambda a: a["env.ep_length"].fill(-1))),
+    "last_obs nan": ("arrays.npz", "model._last_obs", _npz(lambda a: a["model._last_obs"].fill(np.nan))),
+    "vecnorm var < 0": ("arrays.npz", "vecnorm.obs_var", _npz(lambda a: a["vecnorm.obs_var"].fill(-1.0))),
+    "numpy keys int64": ("arrays.npz", "rng.numpy_keys", _npz(lambda a: _set(a, "rng.numpy_keys", a["rng.numpy_keys"].astype(np.int64)))),
+    "torch rng garbage": ("arrays.npz", "rng.torch", _npz(lambda a: a["rng.torch"].fill(255))),
+    "an array missing": ("arrays.npz", "batch.mem", _npz(lambda a: a.pop("batch.mem"))),
+    "an array too many": ("arrays.npz", "planted", _npz(lambda a: _set(a, "planted", np.zeros(3)))),
+    "object array": ("arrays.npz", "batch.x", _npz(lambda a: _set(a, "batch.x", np.array([None, 1], dtype=object)))),
+    "empty file": ("arrays.npz", "not a readable npz", lambda f: (f / "arrays.npz").write_bytes(b"")),
+    "truncated": ("arrays.npz", "", lambda f: (f / "arrays.npz").write_bytes((f / "arrays.npz").read_bytes()[:5000])),
+    # state.json: every number, its type and its consistency with num_timesteps
+    "num_timesteps 1e12": ("state.json", "num_timesteps", _state(lambda s: _set(s, "num_timesteps", 10**12))),
+    "num_timesteps float": ("state.json", "num_timesteps", _state(lambda s: _set(s, "num_timesteps", 256.0))),
+    "num_timesteps mid-rollout": ("state.json", "rollouts", _state(lambda s: _set(s, "num_timesteps", 200))),
+    "num_timesteps of another folder": ("state.json", "folder", _state(lambda s: _set(s, "num_timesteps", 128))),
+    "updates": ("state.json", "_n_updates", _state(lambda s: s["model"].update(_n_updates=10**9))),
+    "progress": ("state.json", "_current_progress_remaining", _state(lambda s: s["model"].update(_current_progress_remaining=7.0))),
+    "last_eval ahead": ("state.json", "last_eval", _state(lambda s: s["callback"].update(last_eval=10**6))),
+    "best_ise not the best": ("state.json", "best_ise", _state(lambda s: s["callback"].update(best_ise=-1.0))),
+    "history rows": ("state.json", "history", _state(lambda s: s["callback"].update(history=[{"score": "x"}] * 3))),
+    "generator state": ("state.json", "generators[0]", _state(lambda s: s["env"]["generators"][0]["state"].update(state=-5))),
+    "generator kind": ("state.json", "generators[1]", _state(lambda s: s["env"]["generators"][1].update(bit_generator="MT19937"))),
+    "generators count": ("state.json", "env.generators", _state(lambda s: s["env"]["generators"].pop())),
+    "legacy pos 1e6": ("state.json", "rng.numpy", _state(lambda s: s["rng"]["numpy"].__setitem__(1, 10**6))),
+    "random state": ("state.json", "rng.random", _state(lambda s: s["rng"]["random"].__setitem__(1, [1, 2, 3]))),
+    "vec_normalize count": ("state.json", "obs_count", _state(lambda s: s["vec_normalize"].update(obs_count=-1.0))),
+    "a key missing": ("state.json", "exactly the keys", _state(lambda s: s.pop("rng"))),
+    "format": ("state.json", "format", _state(lambda s: _set(s, "format", 99))),
+    "not JSON": ("state.json", "not JSON", lambda f: (f / "state.json").write_text("{")),
+    "nested": ("state.json", "nested deeper", lambda f: (f / "state.json").write_text("[" * 100_000)),
+    "huge": ("state.json", "bytes", lambda f: os.truncate(f / "state.json", 3 << 30)),
+    # policy.pth and optimizer.pth: shapes, dtypes, finiteness, settings
+    "weight nan": ("policy.pth", "finite", _tensors("policy.pth", lambda sd: sd[_first_weight(sd)].fill_(math.nan))),
+    "weight 3e38": ("policy.pth", "beyond", _tensors("policy.pth", lambda sd: sd[_first_weight(sd)].fill_(3e38))),
+    "weight complex": ("policy.pth", "complex", _tensors("policy.pth", lambda sd: _set(sd, _first_weight(sd), sd[_first_weight(sd)].to(torch.complex64)))),
+    "weight shape": ("policy.pth", "shape", _tensors("policy.pth", lambda sd: _set(sd, _first_weight(sd), torch.zeros(3, 3)))),
+    "policy not torch": ("policy.pth", "refused", lambda f: (f / "policy.pth").write_bytes(b"junk" * 10)),
+    "lr 5": ("optimizer.pth", "lr", _tensors("optimizer.pth", lambda o: o["param_groups"][0].update(lr=5.0))),
+    "betas": ("optimizer.pth", "betas", _tensors("optimizer.pth", lambda o: o["param_groups"][0].update(betas=(0.0, 0.0)))),
+    "moment shape": ("optimizer.pth", "exp_avg", _tensors("optimizer.pth", lambda o: o["state"][0].update(exp_avg=torch.zeros(100)))),
+    "moment < 0": ("optimizer.pth", "exp_avg_sq", _tensors("optimizer.pth", lambda o: o["state"][0]["exp_avg_sq"].fill_(-1.0))),
+    "moment index": ("optimizer.pth", "parameter indices", _tensors("optimizer.pth", lambda o: _set(o["state"], 10**6, o["state"][0]))),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(TAMPERED_CHECKPOINTS), ids=sorted(TAMPERED_CHECKPOINTS))
+def test_a_tampered_checkpoint_is_refused_naming_its_file_before_anything_is_assigned(tiny_run, tmp_path, name):
+    from train.ppo import _vec_envs
+    from train.resume_checks import CheckpointError, read_checkpoint
+
+    config, hp, model, _ = tiny_run
+    file, fragment, change = TAMPERED_CHECKPOINTS[name]
+    folder = _tampered(tiny_run, tmp_path, change)
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    vecnorm, raw = _vec_envs(model)
+    with pytest.raises(CheckpointError) as info:
+        read_checkpoint(folder, model, config, hp, vecnorm, raw)
+    message = str(info.value)
+    assert message.startswith(f"{folder / file}: ") and fragment in message and "\n" not in message, message
+    assert all(torch.equal(before[k], v) for k, v in model.policy.state_dict().items())
+
+
+def test_the_untampered_checkpoint_passes_every_check(tiny_run):
+    from train.ppo import _vec_envs
+    from train.resume_checks import read_checkpoint
+
+    config, hp, model, latest = tiny_run
+    ckpt = read_checkpoint(latest, model, config, hp, *_vec_envs(model))
+    assert ckpt.state["num_timesteps"] == int(latest.name.removeprefix("ckpt_"))
+
+
+@pytest.mark.parametrize("name", ["step_idx 1e12", "num_timesteps 1e12", "empty file", "weight complex"])
+def test_resume_of_a_tampered_checkpoint_is_one_line_naming_the_file(tiny_run, tmp_path, name):
+    file, fragment, change = TAMPERED_CHECKPOINTS[name]
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run[0].run_dir, run)
+    (run / "model.zip").unlink()
+    change(sorted((run / "checkpoints").glob("ckpt_*"))[-1])
+    result = _cli("train", "--resume", str(run), "--no-progress")
+    assert result.exit_code == 2
+    line = _one_error_line(result)
+    assert line.startswith("Error: cannot resume: ") and file in line and fragment in line, line
+    assert not (run / "model.zip").exists()  # nothing was trained or shipped
+
+
+def test_a_tampered_run_config_is_refused_naming_its_file(tiny_run, tmp_path):
+    from train.ppo import RunSetupError, resume
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run[0].run_dir, run)
+    (run / "hyperparams.yml").write_text("gains: !!python/object/apply:os.system ['true']\n")
+    with pytest.raises(RunSetupError, match=r"cannot resume: .*hyperparams.yml: not a hyperparameter file"):
+        resume(run)
+    (run / "hyperparams.yml").write_text((tiny_run[0].run_dir / "hyperparams.yml").read_text())
+    (run / "config.json").write_text("[" * 10_000)
+    with pytest.raises(RunSetupError, match=r"cannot resume: .*config.json: .*nested deeper"):
+        resume(run)
+
+
+# --- 4. one writer per run folder -------------------------------------------------------------------
+def _tiny_train_config(run_dir: Path, **overrides):
+    from train.config import TrainConfig
+
+    kw = dict(mode="gains", total_timesteps=128, num_envs=4, seed=1, eval_episodes=0, checkpoint_freq=0, run_dir=run_dir,
+              ppo_kwargs=TINY_RUN_PPO, progress_bar=False, tensorboard=False)
+    return TrainConfig(**{**kw, **overrides})
+
+
+def test_a_second_writer_of_a_run_folder_is_refused_before_any_set_up(tmp_path, monkeypatch):
+    from train import ppo
+    from train.rundir import RunDirInUse, RunLock
+
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    built = []
+    monkeypatch.setattr(ppo, "make_train_env", lambda *a, **k: built.append(a))
+    with RunLock(run_dir):  # (another run holds it: flock conflicts between two open files, in one process too)
+        with pytest.raises(RunDirInUse, match=rf"{run_dir} is in use by another run \(pid {os.getpid()} since .*\)"):
+            ppo.train(_tiny_train_config(run_dir))
+        with pytest.raises(RunDirInUse):
+            ppo.resume(run_dir)
+        result = _cli("train", "gains", "--run-dir", str(run_dir), "--no-progress")
+        assert result.exit_code == 1 and "is in use by another run" in _one_error_line(result)
+    assert built == [] and sorted(p.name for p in run_dir.iterdir()) == [".lock"]
+
+
+def test_the_lock_is_held_from_before_the_set_up_to_the_end_of_the_run(tmp_path, monkeypatch):
+    from train import ppo
+    from train.rundir import LOCK_NAME
+
+    run_dir = tmp_path / "run"
+    seen = []
+    real = ppo.make_train_env
+
+    def probe(*args, **kwargs):  # (during the set-up: a second flock on the lock file must fail)
+        fd = os.open(run_dir / LOCK_NAME, os.O_RDWR)
+        try:
+            with pytest.raises(BlockingIOError):
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            seen.append("locked")
+        finally:
+            os.close(fd)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(ppo, "make_train_env", probe)
+    ppo.train(_tiny_train_config(run_dir))
+    assert seen == ["locked"]
+    fd = os.open(run_dir / LOCK_NAME, os.O_RDWR)  # released at the end
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    os.close(fd)
+    with pytest.raises(FileExistsError, match="already holds a run"):
+        ppo.train(_tiny_train_config(run_dir))
+
+
+def test_a_lock_held_by_another_process_is_refused_and_a_dead_holders_is_not(tmp_path):
+    from train.rundir import RunDirInUse, RunLock
+
+    run_dir = tmp_path / "run"
+    code = ("import sys, time; from train.rundir import RunLock\n"
+            f"lock = RunLock({str(run_dir)!r}).acquire(); print('held', flush=True); sys.stdin.read()")
+    holder = subprocess.Popen([sys.executable, "-c", code], cwd=REPO_ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                              env={**os.environ, "PYTHONPATH": str(REPO_ROOT)})
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(RunDirInUse, match=rf"pid {holder.pid}"):
+            RunLock(run_dir).acquire()
+    finally:
+        holder.kill()
+        holder.wait()
+    with RunLock(run_dir):  # (the OS released the dead holder's lock)
+        pass
+
+
+def test_a_refused_new_run_leaves_no_folder_and_an_existing_folder_keeps_its_files(tmp_path):
+    from train.ppo import train
+
+    config = _tiny_train_config(tmp_path / "new" / "run", env_kwargs={"decimation": -3})
+    with pytest.raises(ValueError, match="decimation"):
+        train(config)
+    assert not (tmp_path / "new").exists()
+
+
+# --- 5. atomic writes; parse errors name the file -------------------------------------------------------
+def _crash_before_the_rename(monkeypatch):
+    def crash(src, dst):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "replace", crash)
+
+
+@pytest.mark.parametrize("writer", ["flc", "pid", "json", "csv"])
+def test_a_crash_while_writing_leaves_the_old_file_whole(tmp_path, monkeypatch, writer):
+    from baselines.fuzzy import FLCGains
+    from baselines.pid import PIDGains
+    from quadflc.common import write_json, write_rows_csv
+
+    target = tmp_path / "out" / ("set.json" if writer != "csv" else "rows.csv")
+    write = {"flc": lambda: FLCGains.paper().to_json(target), "pid": lambda: PIDGains().to_json(target),
+             "json": lambda: write_json(target, {"a": 1}), "csv": lambda: write_rows_csv(target, [{"a": 1}])}[writer]
+    write()
+    before = target.read_bytes()
+    _crash_before_the_rename(monkeypatch)
+    with pytest.raises(KeyboardInterrupt):
+        write()
+    assert target.read_bytes() == before
+    assert [p.name for p in target.parent.iterdir()] == [target.name]  # no temporary file left
+
+
+def test_a_gain_set_file_that_does_not_parse_is_named(tmp_path, monkeypatch):
+    from baselines import fuzzy, pid
+
+    folder = tmp_path / "gain_sets"
+    shutil.copytree(fuzzy.GAIN_SET_DIR, folder)
+    (folder / "cmaes.json").write_text('{"name": "cmaes", "gains": [[1.0, 2')  # cut off mid-write
+    monkeypatch.setattr(fuzzy, "GAIN_SET_DIR", folder)
+    with pytest.raises(ValueError, match=rf"{folder / 'cmaes.json'}: the gain-set file is not JSON"):
+        fuzzy.gain_sets()
+    result = _cli("fly", "paper-step", "--gains", "tuned")
+    assert result.exit_code == 2 and str(folder / "cmaes.json") in _one_error_line(result)
+    (folder / "pid").joinpath("cmaes.json").write_text("[1, 2]")
+    monkeypatch.setattr(pid, "PID_GAIN_SET_DIR", folder / "pid")
+    with pytest.raises(ValueError, match=r"pid/cmaes.json: the gain-set file must hold a JSON object"):
+        pid.pid_gain_sets()
+
+
+def test_tune_writes_its_run_files_atomically(tmp_path, monkeypatch):
+    from train import cmaes
+
+    written = []
+    real = cmaes.atomic_write_text
+    monkeypatch.setattr(cmaes, "atomic_write_text", lambda path, text: (written.append(Path(path).name), real(path, text)))
+    config = cmaes.config_from("flc", "tiny", episodes=1, popsize=2, generations=1)
+    cmaes.run(config, tmp_path / "run", heldout_episodes=0, out=tmp_path / "set.json")
+    assert {"config.json", "generations.jsonl"} <= set(written)
+    json.loads((tmp_path / "set.json").read_text())
+
+
+# --- 6. resource bounds, checked before anything is allocated -----------------------------------------
+def _model_variant(tmp_path, change) -> Path:
+    from train.models import shipped_model
+
+    src = shipped_model("gains")
+    dst = tmp_path / "m.zip"
+    shutil.copy(src, dst)
+    meta = json.loads(src.with_suffix(".json").read_text())
+    change(meta)
+    dst.with_suffix(".json").write_text(json.dumps(meta))
+    return dst
+
+
+@pytest.mark.parametrize(("arch", "message"), [
+    ([12000, 12000], r"288,684,013 weights .* at most 16,777,216"),
+    ({"pi": [64] * 40, "vf": [64]}, r"40 hidden layers; at most 32"),
+    ([2000, 2000], r"policy.pth' is [\d,]+ bytes; the network of its metadata has 8,[\d,]+ float32 weights"),
+])
+def test_a_network_beyond_the_bounds_or_the_files_weights_is_refused_before_it_is_built(tmp_path, monkeypatch, arch, message):
+    import stable_baselines3
+
+    from train.models import load_model
+
+    path = _model_variant(tmp_path, lambda m: m["policy_kwargs"].update(net_arch=arch))
+    monkeypatch.setattr(stable_baselines3.PPO, "_setup_model", lambda self: pytest.fail("the network was built"))
+    with pytest.raises(ValueError, match=message):
+        load_model(path)
+
+
+def test_a_huge_metadata_file_is_not_read(tmp_path):
+    from train.models import load_model
+
+    path = _model_variant(tmp_path, lambda m: None)
+    os.truncate(path.with_suffix(".json"), 3 << 30)  # (sparse: 3 GB that take no disk)
+    with pytest.raises(ValueError, match=r"the model metadata is 3,221,225,472 bytes; at most 1,048,576 are read"):
+        load_model(path)
+
+
+def test_a_hyperparameter_files_network_and_sizes_are_bounded_before_the_run(tmp_path, monkeypatch):
+    from quad_env import _validation
+    from train.ppo import train
+
+    with pytest.raises(ValueError, match="288,684,013 weights"):
+        train(_tiny_train_config(tmp_path / "a", ppo_kwargs={**TINY_RUN_PPO, "policy_kwargs": {"net_arch": [12000, 12000]}}))
+    with pytest.raises(ValueError, match=r"eval_episodes is 1,000,000,000; at most 100,000"):
+        train(_tiny_train_config(tmp_path / "b", eval_episodes=10**9))
+    monkeypatch.setattr(_validation, "available_memory", lambda: 8 << 30)  # (the estimate against 8.6 GB, on any machine)
+    with pytest.raises(ValueError, match=r"1,048,576 envs.* needs about [\d.]+ GB of memory; this machine has 8.59 GB available"):
+        train(_tiny_train_config(tmp_path / "c", num_envs=1 << 20))
+    with pytest.raises(ValueError, match=r"ppo.n_steps must be an integer in \[1, 1048576\], got 0"):
+        train(_tiny_train_config(tmp_path / "d", ppo_kwargs={**TINY_RUN_PPO, "n_steps": 0}))
+    assert not any((tmp_path / d).exists() for d in "abcd")
+    result = _cli("train", "gains", "--eval-episodes", "1000000000", "--run-dir", str(tmp_path / "e"))
+    assert result.exit_code == 2 and "1000000000 is not in the range 0<=x<=100000" in _one_error_line(result)
+
+
+def test_a_vector_env_that_would_not_fit_in_memory_is_refused_before_it_is_allocated(monkeypatch):
+    from quad_env import _validation
+
+    monkeypatch.setattr(_validation, "available_memory", lambda: 1 << 30)
+    with pytest.raises(ValueError, match=r"num_envs=1,048,576 needs about [\d.]+ GB of memory; this machine has 1.07 GB"):
+        QuadFLCVectorEnv(num_envs=1 << 20)
+    with pytest.raises(ValueError, match="needs about"):
+        QuadFLCSB3VecEnv(num_envs=1 << 20)
+
+
+def test_a_recorded_flight_of_a_tiny_dt_is_refused_before_it_is_flown():
+    result = _cli("fly", "paper-step", "--dt", "2e-6")
+    assert result.exit_code == 2
+    assert "10,000,000 dt steps; a recorded flight holds at most 2,000,000" in _one_error_line(result)
+
+
+def test_simulate_refuses_a_flight_that_would_not_fit_in_memory(monkeypatch):
+    from quad_env import _validation
+
+    monkeypatch.setattr(_validation, "available_memory", lambda: 1 << 30)
+    with pytest.raises(ValueError, match=r"a flight of 2,000,000 dt steps .* needs about 1.4 GB"):
+        simulate("paper-step", FLCCascade(), dt=1e-5)
+
+
+# --- 7. a corrupt cache entry compiles again, once, with a warning --------------------------------------
+def test_a_truncated_cache_index_recompiles_once_with_a_one_line_warning(tmp_path):
+    code = "import numpy as np\nimport quad_env\nfrom quad_env.core import all_finite\nprint(all_finite(np.zeros(3)))\n"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "NUMBA_NUM_THREADS": "1", "PYTHONPATH": str(REPO_ROOT)}
+
+    def run() -> str:
+        out = subprocess.run([sys.executable, "-c", code], env=env, cwd=REPO_ROOT, capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0 and out.stdout.strip() == "True", out.stderr
+        return out.stderr
+
+    run()  # (cold: compiles all_finite into the cache)
+    [index] = list(tmp_path.rglob("*all_finite*.nbi"))
+    index.write_bytes(index.read_bytes()[:7])
+    warned = [line for line in run().splitlines() if "numba cache entry" in line]
+    assert len(warned) == 1 and str(index) in warned[0] and "compiling it again" in warned[0]
+    assert "numba cache entry" not in run()  # (the entry was written again)
+
+
+# --- 8. one line, not a traceback --------------------------------------------------------------------
+def test_a_yaml_tag_in_a_hyperparameter_file_is_one_line(tmp_path):
+    evil = tmp_path / "evil.yml"
+    evil.write_text("gains: !!python/object/apply:os.system ['touch planted']\n")
+    result = _cli("train", "gains", "--hyperparams", str(evil), "--run-dir", str(tmp_path / "run"))
+    assert result.exit_code == 2 and f"{evil}: not a hyperparameter file" in _one_error_line(result)
+    assert not (tmp_path / "run").exists() and not (REPO_ROOT / "planted").exists()
+
+
+@pytest.mark.parametrize("option", ["--json", "--csv", "--plot"])
+def test_an_output_name_too_long_for_the_file_system_is_one_line(tmp_path, option):
+    name = "x" * 300 + (".png" if option == "--plot" else ".json")
+    result = _cli("fly", "paper-step", option, str(tmp_path / name))
+    assert result.exit_code == 2 and "bytes long; a file or folder name has at most 255" in _one_error_line(result)
+
+
+def test_a_run_folder_name_too_long_is_one_line(tmp_path):
+    result = _cli("train", "gains", "--run-dir", str(tmp_path / ("r" * 300)))
+    assert result.exit_code == 2 and "at most 255" in _one_error_line(result)
+
+
+@pytest.mark.parametrize("text", ["[" * 100_000, '{"a": ' * 40 + "1" + "}" * 40, "{"])
+def test_deeply_nested_or_broken_env_kwargs_are_one_line(tmp_path, text):
+    result = _cli("train", "gains", "--env-kwargs", text, "--run-dir", str(tmp_path / "run"))
+    assert result.exit_code == 2 and "--env-kwargs" in _one_error_line(result)
+
+
+@pytest.mark.skipif(__import__("importlib").util.find_spec("ray") is not None, reason="ray is installed")
+def test_sweep_without_ray_says_to_install_the_extra():
+    result = _cli("sweep", str(REPO_ROOT / "train" / "sweeps" / "flc-gains-cmaes.yml"))
+    assert result.exit_code == 1 and "install the extra: pip install -e '.[ray]'" in _one_error_line(result)
+
+
+@pytest.mark.parametrize(("body", "message"), [
+    ("name: x\nspace: {seed: [1", "not a YAML sweep file"),
+    ("name: x\n", "a sweep needs a space"),
+    ("name: x\nspace: 3\n", "space must be a mapping"),
+    ("- 1\n", "a sweep file is a mapping"),
+])
+def test_a_malformed_sweep_file_is_one_line_naming_it(tmp_path, body, message):
+    path = tmp_path / "sweep.yml"
+    path.write_text(body)
+    result = _cli("sweep", str(path))
+    assert result.exit_code == 2
+    line = _one_error_line(result)
+    assert str(path) in line and message in line, line
+
+
+def _os_error(code: int):
+    def fail(path, *args, **kwargs):
+        raise OSError(code, os.strerror(code), str(path))
+    return fail
+
+
+def test_a_full_disk_or_a_read_only_folder_is_one_line(tmp_path, monkeypatch):
+    from train import cmaes, ppo, rundir
+
+    monkeypatch.setattr(cmaes, "atomic_write_text", _os_error(errno.ENOSPC))
+    result = _cli("tune", "flc", "--budget", "tiny", "--run-dir", str(tmp_path / "tune"))
+    assert result.exit_code == 1 and "config.json: No space left on device" in _one_error_line(result)
+    monkeypatch.setattr(ppo, "atomic_write_bytes", _os_error(errno.ENOSPC))
+    result = _cli("train", "gains", "--timesteps", "128", "--num-envs", "4", "--eval-episodes", "0", "--run-dir", str(tmp_path / "full"),
+                  "--no-progress")
+    assert result.exit_code == 1 and "config.json: No space left on device" in _one_error_line(result)
+    (tmp_path / "ro").mkdir()
+    monkeypatch.setattr(rundir.os, "open", _os_error(errno.EROFS))  # (root ignores permission bits: simulated)
+    result = _cli("train", "--resume", str(tmp_path / "ro"), "--no-progress")
+    assert result.exit_code == 1 and ".lock: Read-only file system" in _one_error_line(result)
+
+
+# --- 9. no wrong result accepted silently ---------------------------------------------------------------
+class _HugeYaw:
+    def reference(self, t):
+        out = np.zeros(np.shape(t) + (4,))
+        out[..., 2], out[..., 3] = 1.0, 6.3e22
+        return out
+
+    def reference_rate(self, t):
+        return np.zeros(np.shape(t) + (4,))
+
+
+def test_a_yaw_reference_beyond_the_cores_precision_is_refused():
+    scenario = Scenario("far yaw", _HugeYaw(), duration=2.0)
+    for build in (lambda: QuadFLCEnv(scenario=scenario).reset(seed=0), lambda: simulate(scenario, FLCCascade()),
+                  lambda: QuadFLCVectorEnv(num_envs=2).reset(seed=0, options={"scenario": scenario})):
+        with pytest.raises(ValueError, match=r"reference\(t\)\[.*\] must be in \[-1\.0+4e\+11"):
+            build()
+
+
+@pytest.mark.parametrize(("space", "message"), [
+    ({"env.dt": 0.15}, r"env_kwargs\['dt'\] = 0.15 is refused"),
+    ({"env.dtt": 0.01}, "unknown key 'dtt'"),
+    ({"ppo.n_steps": 0}, r"ppo.n_steps must be an integer in \[1, 1048576\], got 0"),
+    ({"ppo.n_steps": {"uniform": [8, 64]}}, r"ppo.n_steps must be an integer .*got 8.0"),
+    ({"ppo.gamma": {"choice": [0.9, 1.5]}}, r"space\['ppo.gamma'\] = 1.5.*ppo.gamma must be a number in \(0, 1\]"),
+    ({"ppo.batch_size": -1}, "ppo.batch_size must be an integer"),
+    ({"mode": {"choice": ["gains", "torque"]}}, r"space\['mode'\] must be one of"),
+    ({"seed": 5.0}, r"space\['seed'\] must be an integer >= 0"),
+    ({"num_envs": 10**9}, "num_envs is 1,000,000,000"),
+    ({"ppo.policy_kwargs.net_arch": [12000, 12000]}, "288,684,013 weights"),
+])
+def test_a_sweep_space_is_checked_against_the_env_and_ppo_before_ray_starts(space, message):
+    from train.sweep import SweepSpec
+
+    with pytest.raises((ValueError, TypeError), match=message):
+        SweepSpec(name="x", space=space)
+
+
+@pytest.mark.parametrize(("trial", "message"), [({"total_timesteps": -5}, "trial.total_timesteps"),
+                                                ({"eval_episodes": 10**9}, "trial.eval_episodes"),
+                                                ({"report_every": 0}, "trial.report_every")])
+def test_a_sweeps_trial_settings_are_checked(trial, message):
+    from train.sweep import SweepSpec
+
+    with pytest.raises(ValueError, match=message):
+        SweepSpec(name="x", trial=trial, space={"seed": 0})
+
+
+@pytest.mark.parametrize("name", ["../../../x", "a/b", "..", ".hidden", "x\0y", ""])
+def test_a_sweeps_experiment_stays_inside_its_storage(tmp_path, name):
+    from train.sweep import SweepSpec, experiment_folder
+
+    with pytest.raises(ValueError, match="name must be a folder name"):
+        SweepSpec(name=name, space={"seed": 0})
+    spec = SweepSpec(name="ok", space={"seed": 0})
+    (tmp_path / "storage").mkdir()
+    (tmp_path / "storage" / "ok").symlink_to(tmp_path)
+    with pytest.raises(ValueError, match="outside the storage folder"):
+        experiment_folder(spec, tmp_path / "storage")
+
+
+def test_a_sweep_whose_every_trial_failed_exits_non_zero(tmp_path, monkeypatch):
+    import importlib.util
+
+    from train import sweep
+
+    def failed_sweep(spec, storage, **kwargs):
+        rows = [{"trial_id": f"t{i}", "status": "error", "ise_position": None, "_error": f"ValueError: trial {i} blew up"}
+                for i in range(3)]
+        return sweep.SweepResult(tmp_path, rows, sweep.write_outputs(tmp_path, spec, rows))
+
+    monkeypatch.setattr(sweep, "run_sweep", failed_sweep)
+    real_find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: object() if name == "ray" else real_find_spec(name, *a))
+    result = _cli("sweep", str(REPO_ROOT / "train" / "sweeps" / "flc-gains-cmaes.yml"), "--storage", str(tmp_path))
+    assert result.exit_code == 1
+    assert "every trial failed (3 of 3); the first error: ValueError: trial 0 blew up" in _one_error_line(result)
+
+
+@pytest.mark.parametrize(("value", "message"), [(math.nan, "non-finite"), (math.inf, "non-finite"), (3e38, "beyond 1e+06"),
+                                                ("complex", "complex64")])
+def test_non_finite_huge_or_complex_weights_are_refused_at_load(tmp_path, value, message):
+    from train.models import load_model, shipped_model
+
+    path = tmp_path / "m.zip"
+    src = shipped_model("gains")
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(path, "w") as zout:
+        for item in zin.infolist():
+            raw = zin.read(item.filename)
+            if item.filename == "policy.pth":
+                sd = torch.load(io.BytesIO(raw), weights_only=True)
+                key = next(k for k in sd if k.endswith("weight"))
+                sd[key] = sd[key].to(torch.complex64) if value == "complex" else torch.full_like(sd[key], value)
+                buf = io.BytesIO()
+                torch.save(sd, buf)
+                raw = buf.getvalue()
+            zout.writestr(item, raw)
+    shutil.copy(src.with_suffix(".json"), path.with_suffix(".json"))
+    with pytest.raises(ValueError, match=message):
+        load_model(path)
+
+
+# --- 10. one answer on every front ---------------------------------------------------------------------
+def test_numpy_integer_seeds_are_accepted_by_every_front_alike():
+    single = QuadFLCEnv().reset(seed=np.int64(5))[0]
+    np.testing.assert_array_equal(single, QuadFLCEnv().reset(seed=5)[0])
+    np.testing.assert_array_equal(QuadFLCVectorEnv(num_envs=2).reset(seed=np.int64(5))[0][0], single)
+    np.testing.assert_array_equal(QuadFLCVectorEnv(num_envs=2).reset(seed=[np.uint32(5), np.int8(6)])[0][0], single)
+    sb3 = QuadFLCSB3VecEnv(num_envs=2)
+    sb3.seed(np.int64(5))
+    np.testing.assert_array_equal(sb3.reset()[0], single.astype(np.float32))
+
+
+@pytest.mark.parametrize("seed", [5.0, np.float64(5.0), True, "5", -1, 2.5])
+def test_a_seed_that_is_not_an_integer_gets_one_answer_everywhere(seed):
+    answers = {_error(lambda: QuadFLCEnv().reset(seed=seed)), _error(lambda: QuadFLCVectorEnv(num_envs=2).reset(seed=seed)),
+               _error(lambda: QuadFLCSB3VecEnv(num_envs=2).seed(seed))}
+    assert len(answers) == 1, answers
+    [(kind, message)] = answers
+    assert message.startswith("seed must be an integer >= 0 (an int or a NumPy integer) or None, got")
+
+
+def test_the_vector_env_and_the_sb3_adapter_pickle_and_copy_into_the_same_flight():
+    venv = QuadFLCVectorEnv(num_envs=3)
+    venv.reset(seed=1)
+    sb3 = QuadFLCSB3VecEnv(num_envs=3)
+    sb3.seed(1)
+    sb3.reset()
+    venv_copies = [pickle.loads(pickle.dumps(venv)), copy.deepcopy(venv)]
+    sb3_copies = [pickle.loads(pickle.dumps(sb3)), copy.deepcopy(sb3)]
+    for k in range(40):
+        a = np.full((3, 6), 0.1 * (k % 7) - 0.3)
+        obs = venv.step(a)[0]
+        for c in venv_copies:
+            np.testing.assert_array_equal(c.step(a)[0], obs)
+        for env in (sb3, *sb3_copies):
+            env.step_async(a)
+        obs = sb3.step_wait()[0]
+        for c in sb3_copies:
+            np.testing.assert_array_equal(c.step_wait()[0], obs)
+
+
+def test_a_second_ctrl_c_while_saving_says_what_was_kept(tmp_path, monkeypatch):
+    from train import ppo
+
+    def interrupted_twice(config):  # the run checkpointed, then Ctrl-C, then Ctrl-C again inside save_model
+        (config.run_dir / "checkpoints" / "ckpt_000000000128").mkdir(parents=True)
+        (config.run_dir / "checkpoints" / "ckpt_000000000128" / "state.json").write_text("{}")
+        (config.run_dir / "config.json").write_text("{}")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ppo, "train", interrupted_twice)
+    run_dir = tmp_path / "run"
+    result = _cli("train", "gains", "--run-dir", str(run_dir), "--no-progress")
+    assert result.exit_code == 130
+    assert "no model was saved this time" in result.output and f"--resume {run_dir} continues from ckpt_000000000128" in result.output
+    assert "before training started" not in result.output
+
+
+METADATA_MUTATIONS = {
+    "num_timesteps inf": ("num_timesteps", math.inf), "num_timesteps 10**400": ("num_timesteps", 10**400),
+    "num_timesteps list": ("num_timesteps", [1]), "policy list": ("policy", ["MlpPolicy"]), "policy dict": ("policy", {}),
+    "mode list": ("mode", ["gains"]), "action_size float": ("action_size", 6.5), "action_size huge": ("action_size", 10**400),
+    "observation_size str": ("observation_size", "23"), "policy_kwargs list": ("policy_kwargs", [1]),
+    "env_kwargs list": ("env_kwargs", [1]), "format str": ("format", "2"), "obs var huge int": ("obs_normalization.var", 10**400),
+    "net_arch nested": ("policy_kwargs.net_arch", [[64]]), "log_std_init 1e400": ("policy_kwargs.log_std_init", 10**400),
+    "decimation 1e400": ("env_kwargs.decimation", 10**400), "algorithm list": ("algorithm", ["PPO"]),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(METADATA_MUTATIONS), ids=sorted(METADATA_MUTATIONS))
+def test_load_model_raises_value_error_for_any_malformed_metadata(tmp_path, name):
+    from train.models import load_model
+
+    key, value = METADATA_MUTATIONS[name]
+
+    def change(meta):
+        *path, last = key.split(".")
+        target = meta
+        for part in path:
+            target = target[part]
+        target[last] = [value] * len(target[last]) if last == "var" else value
+
+    path = _model_variant(tmp_path, change)
+    with pytest.raises(ValueError) as info:
+        load_model(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+# --- 11. the warm-up compiles every kernel the commands use --------------------------------------------
+WARMED_UP_COMMANDS = """
+import importlib, json, pkgutil, sys
+from pathlib import Path
+from numba.core.registry import CPUDispatcher
+import quad_env
+from quad_env.warmup import warm_up
+
+def signatures():
+    out = {}
+    for info in pkgutil.walk_packages(quad_env.__path__, "quad_env."):
+        module = importlib.import_module(info.name)
+        for name, value in vars(module).items():
+            if isinstance(value, CPUDispatcher) and value.__module__ == module.__name__:
+                out[f"{module.__name__}.{name}"] = {str(s) for s in value.signatures}
+    return out
+
+warm_up()
+warm = signatures()
+from baselines.fuzzy import FLCCascade
+from baselines.pid import PIDCascade
+from quadflc.common import flight_contender, fly
+from quadflc.model_controller import ModelController
+from train.config import TrainConfig, load_hyperparams
+from train.evaluate import episode_set, evaluate
+from train.models import shipped_model
+from train.ppo import train
+
+for controller in (FLCCascade(), PIDCascade(), *(ModelController(shipped_model(m)) for m in ("gains", "residual", "direct", "rates"))):
+    fly("paper-step", controller, "paper", 0.01)
+    fly("random", controller, "paper", 0.01, seed=3)
+for controller in (FLCCascade(), PIDCascade()):
+    evaluate(flight_contender(controller), episode_set("random-disturbed", 3, 0), {"dt": 0.01})
+for mode in ("gains", "direct"):  # (256 envs: the parallel kernels; 64 envs with the extended observation)
+    n = load_hyperparams(mode)["num_envs"]
+    train(TrainConfig(mode=mode, total_timesteps=32 * n, num_envs=n, eval_episodes=2, eval_freq=1, checkpoint_freq=32 * n,
+                      run_dir=Path(sys.argv[1]) / mode, ppo_kwargs={"n_steps": 32, "batch_size": 32 * n, "n_epochs": 1},
+                      progress_bar=False, tensorboard=False))
+print(json.dumps({k: sorted(v - warm.get(k, set())) for k, v in signatures().items() if v - warm.get(k, set())}))
+"""
+
+
+@pytest.mark.slow
+def test_after_the_warm_up_the_commands_flights_comparisons_and_training_compile_nothing(tmp_path):
+    """In a process of its own: the warm-up's calls (loaded from the cache, or compiled), then what
+    ``fly``, ``compare`` and ``train`` run, at tiny sizes.  No kernel of the core may get a
+    signature the warm-up did not give it: each would compile on a user's first command."""
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO_ROOT)}
+    out = subprocess.run([sys.executable, "-c", WARMED_UP_COMMANDS, str(tmp_path)], env=env, cwd=REPO_ROOT, capture_output=True,
+                         text=True, timeout=1800)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {}

@@ -191,7 +191,16 @@ def check_metadata(meta: dict[str, Any], path: Path, mode: str | None):
     """Raise a one-line ValueError saying what does not fit: the metadata format, the control mode,
     the observation layout, the policy, the env kwargs (checked by the env's own validation) or
     the observation statistics.  Every message names the model file.  Returns the EnvConfig of
-    the model's env kwargs (:func:`model_env_config`)."""
+    the model's env kwargs (:func:`model_env_config`).  Also a ValueError (never a TypeError or an
+    OverflowError) for a field of the wrong JSON type, and for a network larger than
+    :func:`train.limits.check_network` allows, before anything is built."""
+    for key, kind in METADATA_TYPES.items():
+        value = meta.get(key)
+        if key in meta and (not isinstance(value, kind) or isinstance(value, bool)):
+            names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
+            raise ValueError(f"{path}: metadata {key} must be {names.replace('NoneType', 'null')}, got {str(value)[:100]}")
+    if not 0 <= meta.get("num_timesteps", 0) < 2**63:
+        raise ValueError(f"{path}: metadata num_timesteps must be in [0, 2**63), got {str(meta['num_timesteps'])[:50]}")
     fmt = meta.get("format")
     if fmt != METADATA_FORMAT:
         raise ValueError(f"{path}: metadata format {fmt!r}; this version reads format {METADATA_FORMAT} (it adds "

@@ -43,6 +43,11 @@ class QuadFLCVectorEnv(VectorEnv):
       processes that share cores should each use the CPUs they were given
       (``quad_env.threads.threads_for``; the Ray integrations set it from their resource requests).
       The count is applied around each step and reset, in whatever thread calls them.
+    * ``pickle`` and ``copy.deepcopy`` give an independent env in the same state (it steps on bit
+      for bit as the original does); so does the SB3 adapter's.
+    * From ``MEMORY_CHECK_ENVS`` envs on, the estimated memory of the envs
+      (``quad_env.envs.batch.batch_bytes``) is compared with the memory available before anything
+      is allocated: ValueError naming ``num_envs`` if it does not fit.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -143,6 +148,11 @@ class QuadFLCVectorEnv(VectorEnv):
 
             self._generator_list = List(self._rngs)
         return self._generator_list
+
+    def __getstate__(self) -> dict[str, Any]:
+        # (numba's typed list of the generators cannot be pickled or copied: it is built again from
+        # the generators, which are, on first use)
+        return {**self.__dict__, "_generator_list": None}
 
     def _base_info(self, t: np.ndarray, terms: np.ndarray | None = None) -> dict[str, Any]:
         everywhere = self._everywhere
