@@ -41,8 +41,8 @@ def train_command(mode: str | None, timesteps: int | None, num_envs: int | None,
     corrects the FLC's outputs), 'direct' (PPO outputs U1..U4) or 'rates' (PPO commands the
     collective thrust and the attitude rates).
 
-    The config, the hyperparameters and --env-kwargs are checked before the run directory is
-    created.  It gets the config, hyperparameters, seed, versions and this command line,
+    The config, the hyperparameters, --env-kwargs and their resource bounds are checked before
+    the run directory is created; it is then locked for the run's life (one writer per run).  It gets the config, hyperparameters, seed, versions and this command line,
     checkpoints without pickles (the newest --keep-checkpoints and the best), TensorBoard logs
     (tb/), evaluations.csv, and model.zip + model.json.  Ctrl-C during training saves model.zip
     before exiting; --resume RUN_DIR continues from the latest checkpoint.
@@ -50,7 +50,7 @@ def train_command(mode: str | None, timesteps: int | None, num_envs: int | None,
     from train.config import TrainConfig
     from train.limits import check_run_resources
     from train.ppo import RunSetupError, TrainingInterrupted, resume, train
-    from train.rundir import RunDirInUse
+    from train.rundir import RunDirInUseError
 
     config = None
     try:
@@ -87,7 +87,7 @@ def train_command(mode: str | None, timesteps: int | None, num_envs: int | None,
         raise SystemExit(130) from None
     except (FileExistsError, FileNotFoundError, RunSetupError) as exc:
         raise click.UsageError(str(exc)) from exc
-    except RunDirInUse as exc:
+    except RunDirInUseError as exc:
         raise click.ClickException(str(exc)) from exc
     except OSError as exc:  # a full disk, a read-only run folder
         raise click.ClickException(os_error_text(exc)) from exc

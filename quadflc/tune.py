@@ -51,7 +51,7 @@ def tune_command(space: str, budget: str, episodes: int | None, popsize: int | N
     and the paper scenarios, and written with its provenance to RUN_DIR/gain_set.json (and --out).
     """
     from train.cmaes import config_from, default_run_dir, run, summary_line
-    from train.rundir import RunDirInUse, RunLock
+    from train.rundir import RunDirInUseError, RunLock
 
     config = config_from(space, budget, episodes, popsize, generations, seed)
     folder = run_dir or default_run_dir(config)
@@ -73,7 +73,7 @@ def tune_command(space: str, budget: str, episodes: int | None, popsize: int | N
     except KeyboardInterrupt:
         err_console.print(f"interrupted: the finished generations are in {folder}/; --resume continues", highlight=False)
         raise SystemExit(130) from None
-    except RunDirInUse as exc:
+    except RunDirInUseError as exc:
         raise click.ClickException(str(exc)) from exc
     except OSError as exc:  # a read-only or full run folder (or --out)
         raise click.ClickException(os_error_text(exc)) from exc

@@ -720,7 +720,6 @@ from pathlib import Path  # noqa: E402
 import torch  # noqa: E402
 from click.testing import CliRunner  # noqa: E402
 
-from quad_env import _files  # noqa: E402
 from quad_env import _numba_cache  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -734,7 +733,7 @@ def _cli(*args: str):
 
 def _one_error_line(result) -> str:
     """The CLI's one ``Error:`` line (no traceback)."""
-    text = result.output + (result.stderr if result.stderr_bytes is not None else "")
+    text = result.output  # (stdout and stderr, as a terminal shows them)
     assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
     assert "Traceback" not in text, text
     lines = [line for line in text.splitlines() if line.startswith("Error:")]
@@ -777,7 +776,7 @@ def test_a_fallback_cache_folder_others_can_write_is_refused(shared_tmp, caplog,
     with caplog.at_level(logging.WARNING, logger="quad_env"):
         where = _numba_cache.cache_dir()
     assert planted not in where.parents and where.parent == shared_tmp  # a fresh private mkdtemp
-    assert _mode(where) == 0o700 and _files.private_dir_problem(where) is None
+    assert _mode(where) == 0o700 and stat.S_IMODE(os.lstat(where).st_mode) & 0o022 == 0
     [record] = [r for r in caplog.records if "not using the numba cache folder" in r.getMessage()]
     assert str(planted) in record.getMessage() and "writable by" in record.getMessage() and "\n" not in record.getMessage()
 
@@ -793,7 +792,7 @@ def test_a_fallback_cache_folder_owned_by_another_user_is_refused(shared_tmp, mo
             return os.stat_result((st.st_mode, st.st_ino, st.st_dev, st.st_nlink, os.getuid() + 1, *st[5:10]))
         return st
 
-    monkeypatch.setattr(_files.os, "lstat", lstat)
+    monkeypatch.setattr(os, "lstat", lstat)
     with caplog.at_level(logging.WARNING, logger="quad_env"):
         where = _numba_cache.cache_dir()
     assert planted not in where.parents
@@ -809,6 +808,8 @@ def test_a_symlinked_cache_folder_is_refused(shared_tmp, tmp_path):
 
 
 def test_the_private_folder_check():
+    from quad_env import _files
+
     with tempfile.TemporaryDirectory() as d:
         assert _files.private_dir_problem(d) is None  # (mkdtemp: 0700)
         os.chmod(d, 0o777)
@@ -1043,16 +1044,16 @@ def _tiny_train_config(run_dir: Path, **overrides):
 
 def test_a_second_writer_of_a_run_folder_is_refused_before_any_set_up(tmp_path, monkeypatch):
     from train import ppo
-    from train.rundir import RunDirInUse, RunLock
+    from train.rundir import RunDirInUseError, RunLock
 
     run_dir = tmp_path / "run"
     run_dir.mkdir()
     built = []
     monkeypatch.setattr(ppo, "make_train_env", lambda *a, **k: built.append(a))
     with RunLock(run_dir):  # (another run holds it: flock conflicts between two open files, in one process too)
-        with pytest.raises(RunDirInUse, match=rf"{run_dir} is in use by another run \(pid {os.getpid()} since .*\)"):
+        with pytest.raises(RunDirInUseError, match=rf"{run_dir} is in use by another run \(pid {os.getpid()} since .*\)"):
             ppo.train(_tiny_train_config(run_dir))
-        with pytest.raises(RunDirInUse):
+        with pytest.raises(RunDirInUseError):
             ppo.resume(run_dir)
         result = _cli("train", "gains", "--run-dir", str(run_dir), "--no-progress")
         assert result.exit_code == 1 and "is in use by another run" in _one_error_line(result)
@@ -1088,7 +1089,7 @@ def test_the_lock_is_held_from_before_the_set_up_to_the_end_of_the_run(tmp_path,
 
 
 def test_a_lock_held_by_another_process_is_refused_and_a_dead_holders_is_not(tmp_path):
-    from train.rundir import RunDirInUse, RunLock
+    from train.rundir import RunDirInUseError, RunLock
 
     run_dir = tmp_path / "run"
     code = ("import sys, time; from train.rundir import RunLock\n"
@@ -1097,7 +1098,7 @@ def test_a_lock_held_by_another_process_is_refused_and_a_dead_holders_is_not(tmp
                               env={**os.environ, "PYTHONPATH": str(REPO_ROOT)})
     try:
         assert holder.stdout.readline().strip() == "held"
-        with pytest.raises(RunDirInUse, match=rf"pid {holder.pid}"):
+        with pytest.raises(RunDirInUseError, match=rf"pid {holder.pid}"):
             RunLock(run_dir).acquire()
     finally:
         holder.kill()
@@ -1340,9 +1341,15 @@ def test_a_full_disk_or_a_read_only_folder_is_one_line(tmp_path, monkeypatch):
 
 # --- 9. no wrong result accepted silently ---------------------------------------------------------------
 class _HugeYaw:
+    """A yaw reference of ``rate`` x max(t, 1) rad."""
+
+    def __init__(self, rate: float) -> None:
+        self.rate = rate
+
     def reference(self, t):
-        out = np.zeros(np.shape(t) + (4,))
-        out[..., 2], out[..., 3] = 1.0, 6.3e22
+        t = np.asarray(t, dtype=np.float64)
+        out = np.zeros(t.shape + (4,))
+        out[..., 2], out[..., 3] = 1.0, self.rate * np.maximum(t, 1.0)
         return out
 
     def reference_rate(self, t):
@@ -1350,11 +1357,15 @@ class _HugeYaw:
 
 
 def test_a_yaw_reference_beyond_the_cores_precision_is_refused():
-    scenario = Scenario("far yaw", _HugeYaw(), duration=2.0)
-    for build in (lambda: QuadFLCEnv(scenario=scenario).reset(seed=0), lambda: simulate(scenario, FLCCascade()),
-                  lambda: QuadFLCVectorEnv(num_envs=2).reset(seed=0, options={"scenario": scenario})):
-        with pytest.raises(ValueError, match=r"reference\(t\)\[.*\] must be in \[-1\.0+4e\+11"):
-            build()
+    # (it made obs[14:16] NaN from the reset on)
+    bound = r"reference\(t\)\[.*\] must be in \[-1\.0+4e\+11, 1\.0+4e\+11\], got 6.3e\+22"
+    with pytest.raises(ValueError, match=bound):
+        Scenario("far yaw", _HugeYaw(6.3e22), duration=2.0)
+    ok = Scenario("a fast yaw", _HugeYaw(1e10), duration=2.0)  # (within the bound: flown, finite)
+    obs, _ = QuadFLCEnv(scenario=ok).reset(seed=0)
+    assert np.isfinite(obs).all()
+    log = simulate(ok, FLCCascade())
+    assert np.isfinite(log.state).all()
 
 
 @pytest.mark.parametrize(("space", "message"), [
@@ -1417,7 +1428,7 @@ def test_a_sweep_whose_every_trial_failed_exits_non_zero(tmp_path, monkeypatch):
     assert "every trial failed (3 of 3); the first error: ValueError: trial 0 blew up" in _one_error_line(result)
 
 
-@pytest.mark.parametrize(("value", "message"), [(math.nan, "non-finite"), (math.inf, "non-finite"), (3e38, "beyond 1e+06"),
+@pytest.mark.parametrize(("value", "message"), [(math.nan, "non-finite"), (math.inf, "non-finite"), (3e38, r"beyond 1e\+06"),
                                                 ("complex", "complex64")])
 def test_non_finite_huge_or_complex_weights_are_refused_at_load(tmp_path, value, message):
     from train.models import load_model, shipped_model
@@ -1493,8 +1504,9 @@ def test_a_second_ctrl_c_while_saving_says_what_was_kept(tmp_path, monkeypatch):
     run_dir = tmp_path / "run"
     result = _cli("train", "gains", "--run-dir", str(run_dir), "--no-progress")
     assert result.exit_code == 130
-    assert "no model was saved this time" in result.output and f"--resume {run_dir} continues from ckpt_000000000128" in result.output
-    assert "before training started" not in result.output
+    said = " ".join(result.output.split())
+    assert "no model was saved this time" in said and f"--resume {run_dir} continues from ckpt_000000000128" in said
+    assert "before training started" not in said
 
 
 METADATA_MUTATIONS = {

@@ -5,8 +5,10 @@
     model_path = train(TrainConfig(mode="gains", seed=0, run_dir="runs/gains"))
     model_path = resume("runs/gains")            # after an interruption: same total budget
 
-or ``quadflc train gains --seed 0 --run-dir runs/gains``.  The config and hyperparameters are
-checked, and the envs and the model built, before the run directory is created; it then holds::
+or ``quadflc train gains --seed 0 --run-dir runs/gains``.  The run directory is locked first (one
+writer per run: :mod:`train.rundir`); the config, the hyperparameters and their resource bounds
+(:mod:`train.limits`) are checked, and the envs and the model built, before anything is written
+in it; it then holds::
 
     config.json        the TrainConfig            hyperparams.yml  PPO and env settings used
     run.json           seed, package versions, command line and wall time of each session
@@ -27,7 +29,9 @@ on, so a resumed run reproduces the uninterrupted run exactly.  It contains no p
     policy.pth, optimizer.pth    the state dicts, read with torch.load(weights_only=True)
 
 Resuming builds the envs and the model again from ``config.json`` and ``hyperparams.yml`` (JSON
-and YAML read with ``yaml.safe_load``) and puts that state back by assignment.  Checkpoints are
+and YAML read with ``yaml.safe_load``, size-bounded), checks every file, array and number of the
+checkpoint against them (:mod:`train.resume_checks`: a refused one is ``cannot resume: FILE: what
+is wrong``) and puts that state back by assignment.  Checkpoints are
 taken every ``checkpoint_freq`` env steps and whenever a held-out evaluation beats every earlier
 one; after each, all but the newest ``keep_checkpoints`` and the best-scored one are deleted.
 """
@@ -329,7 +333,7 @@ def load_checkpoint(path: Path, model: PPO, config: TrainConfig, hp: dict[str, A
     path = Path(path)
     missing = [name for name in CHECKPOINT_FILES if not (path / name).is_file()]
     if missing:
-        raise FileNotFoundError(f"{path} is not a checkpoint folder (missing {missing})")
+        raise CheckpointError(path, f"is not a checkpoint folder (missing {missing})")
     vecnorm, raw = _vec_envs(model)
     ckpt = read_checkpoint(path, model, config, hp, vecnorm, raw)
     state, arrays = ckpt.state, ckpt.arrays
@@ -438,7 +442,7 @@ def train(config: TrainConfig) -> Path:
     """Train a new run in ``config.run_dir`` (which must not hold a run yet); returns the model path.
 
     The run folder is locked first (:class:`train.rundir.RunLock`: one writer per run folder,
-    RunDirInUse for a second one) and stays locked until the run ends.  Everything that can
+    RunDirInUseError for a second one) and stays locked until the run ends.  Everything that can
     refuse the run (the config, the hyperparameters, their resource bounds, the envs, the model
     and the reference evaluation) happens before anything is written in it; a refused run leaves
     no folder behind."""

@@ -264,9 +264,22 @@ def _scratch_accepts(file: Path, where: str, setter, value: Any) -> None:
         raise CheckpointError(file, f"{where} is not a generator state ({' '.join(str(exc).split())[:200]})") from None
 
 
+def _same_form(value: Any, like: Any) -> bool:
+    """``value`` has the form of ``like`` (a generator state): the same keys, strings, and integers
+    in [0, 2**128) where ``like`` has integers (numpy wraps a negative one silently)."""
+    if isinstance(like, dict):
+        return isinstance(value, dict) and set(value) == set(like) and all(_same_form(value[k], like[k]) for k in like)
+    if isinstance(like, str):
+        return value == like
+    if _is_int(like):
+        return _is_int(value) and 0 <= value < 2**128
+    return True
+
+
 def _bit_generator_state(file: Path, where: str, value: Any, like: np.random.Generator) -> None:
-    if not isinstance(value, dict) or value.get("bit_generator") != type(like.bit_generator).__name__:
-        raise CheckpointError(file, f"{where} must be a {type(like.bit_generator).__name__} state, has {str(value)[:200]}")
+    if not _same_form(value, like.bit_generator.state):
+        raise CheckpointError(file, f"{where} must be a {type(like.bit_generator).__name__} state (integers in [0, 2**128)), "
+                                    f"has {str(value)[:200]}")
     _scratch_accepts(file, where, lambda v: setattr(type(like.bit_generator)(), "state", v), value)
 
 

@@ -3,7 +3,7 @@
 A run (``quadflc train``, its ``--resume``, ``quadflc tune``) takes the lock on its folder before
 it reads or sets up anything, and holds it until it ends::
 
-    with RunLock(run_dir):      # RunDirInUse if another process holds it
+    with RunLock(run_dir):      # RunDirInUseError if another process holds it
         ...                     # check the folder, build, train, save
 
 The lock is ``fcntl.flock(LOCK_EX | LOCK_NB)`` on the file ``RUN_DIR/.lock`` (the holder's pid
@@ -26,7 +26,7 @@ from pathlib import Path
 LOCK_NAME = ".lock"
 
 
-class RunDirInUse(RuntimeError):
+class RunDirInUseError(RuntimeError):
     """Another process holds the lock of the run folder."""
 
 
@@ -60,7 +60,7 @@ class RunLock:
                 holder = _read_holder(fd)
                 os.close(fd)
                 if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
-                    raise RunDirInUse(f"{self.run_dir} is in use by another run{holder}: one process writes a run folder "
+                    raise RunDirInUseError(f"{self.run_dir} is in use by another run{holder}: one process writes a run folder "
                                       "at a time; wait for it to end, or use another run folder") from None
                 raise
             try:

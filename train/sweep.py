@@ -37,6 +37,14 @@ hyperparameter file keyed by mode in the format of ``train/hyperparams/ppo.yml``
 
 Every trial sets its numba threads to ``quad_env.threads.threads_for`` of the CPUs Ray granted it
 (``cpus_per_trial``), in the threads that step envs.
+
+A sweep file is checked whole before Ray starts (:meth:`SweepSpec.from_yaml`): its keys and trial
+settings, and every value its space can give a trial, applied to the mode's hyperparameters and
+checked by the project's own checks (the env kwargs through the env's validation, PPO's ranges
+and the run's resource bounds, :mod:`train.limits`).  The experiment's name is one folder name,
+so it stays inside the storage folder.  ``quadflc sweep`` exits non-zero when every trial failed.
+``resume`` restores Ray's own pickled state (``tuner.pkl``): trusted input only, and an experiment
+folder owned by another user or writable by others is refused (:func:`check_restorable`).
 """
 
 from __future__ import annotations

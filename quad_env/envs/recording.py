@@ -16,7 +16,6 @@ from quad_env.envs.vector import QuadFLCVectorEnv
 from quad_env.simulate import FlightLog, compute_metrics
 from quad_env.trajectory import SineSum, reference_table
 
-
 #: the most dt steps of one recorded flight, and the memory each takes while recorded and logged
 #: (bytes; measured: 11.5 GB for a flight of 10,000,000 dt steps)
 MAX_RECORDED_STEPS = 2_000_000

@@ -16,7 +16,6 @@ from quad_env.envs.config import check_num_envs
 from quad_env.envs.env import QuadFLCEnv, validate_actions
 from quad_env.threads import max_threads, numba_threads
 
-
 #: from this many envs on, the vector env compares its memory estimate with the free memory
 #: (quad_env.envs.batch.batch_bytes, quad_env._validation.check_memory) before allocating
 MEMORY_CHECK_ENVS = 4096
