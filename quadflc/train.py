@@ -42,14 +42,15 @@ def train_command(mode: str | None, timesteps: int | None, num_envs: int | None,
     collective thrust and the attitude rates).
 
     The config, the hyperparameters, --env-kwargs and their resource bounds are checked before
-    the run directory is created; it is then locked for the run's life (one writer per run).  It gets the config, hyperparameters, seed, versions and this command line,
-    checkpoints without pickles (the newest --keep-checkpoints and the best), TensorBoard logs
+    the run directory is created; it is then locked for the run's life (one writer per run).  It
+    gets the config, hyperparameters, seed, versions and this command line, checkpoints without
+    pickles (the newest --keep-checkpoints and the best), TensorBoard logs
     (tb/), evaluations.csv, and model.zip + model.json.  Ctrl-C during training saves model.zip
     before exiting; --resume RUN_DIR continues from the latest checkpoint.
     """
     from train.config import TrainConfig
     from train.limits import check_run_resources
-    from train.ppo import RunSetupError, TrainingInterrupted, resume, train
+    from train.ppo import RUN_FILE_BYTES, RunSetupError, TrainingInterrupted, resume, train
     from train.rundir import RunDirInUseError
 
     config = None
@@ -59,6 +60,9 @@ def train_command(mode: str | None, timesteps: int | None, num_envs: int | None,
         else:
             if mode is None:
                 raise click.UsageError("give a MODE (gains, residual, direct, rates) or --resume RUN_DIR")
+            if hyperparams_file is not None and hyperparams_file.stat().st_size > RUN_FILE_BYTES:
+                raise click.BadParameter(f"{hyperparams_file} is {hyperparams_file.stat().st_size:,} bytes; a hyperparameter file "
+                                         f"has at most {RUN_FILE_BYTES:,}", param_hint="'--hyperparams'")
             try:
                 overrides = loads_json(env_kwargs, "")
             except ValueError as exc:

@@ -9,8 +9,11 @@ import click
 from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
 from quadflc.common import OutputDir, OutputFile, console, err_console, os_error_text, writing_to
+from train.limits import MAX_EVAL_EPISODES
 
 SPACES = ("flc", "flc-inputs", "pid", "pid-bandwidths")
+#: the most candidates of a generation (each holds a gain set and its episodes' results)
+MAX_POPSIZE = 10_000
 BUDGETS = ("tiny", "small", "default")
 
 
@@ -29,8 +32,9 @@ def command_line(space: str, **options) -> str:
 @click.argument("space", type=click.Choice(SPACES))
 @click.option("--budget", type=click.Choice(BUDGETS), default="default", show_default=True,
               help="Tuning episodes, popsize, generations: tiny 4/4/3, small 16/8/10, default 256/12/40.")
-@click.option("--episodes", type=click.IntRange(1), default=None, help="Tuning episodes per evaluation (overrides --budget).")
-@click.option("--popsize", type=click.IntRange(2), default=None, help="Candidates per generation (overrides --budget).")
+@click.option("--episodes", type=click.IntRange(1, MAX_EVAL_EPISODES), default=None,
+              help="Tuning episodes per evaluation (overrides --budget).")
+@click.option("--popsize", type=click.IntRange(2, MAX_POPSIZE), default=None, help="Candidates per generation (overrides --budget).")
 @click.option("--generations", type=click.IntRange(1), default=None, help="Generations (overrides --budget).")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of CMA-ES.")
 @click.option("--run-dir", type=OutputDir(), default=None,

@@ -60,6 +60,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
 from quad_env._files import read_bounded, read_json_object
+from quad_env._validation import check_seed
 from quad_env.envs.sb3 import QuadFLCSB3VecEnv
 from quad_env.scenarios import TaskDistribution
 from train.config import ANCHORED_POLICY, TrainConfig, check_hyperparams, env_kwargs, learning_rate, policy_class_name, policy_kwargs
@@ -455,6 +456,7 @@ def _train(config: TrainConfig) -> Path:
     if (run_dir / "config.json").exists():
         raise FileExistsError(f"{run_dir} already holds a run; resume it (quadflc train --resume {run_dir}) "
                               "or pick another --run-dir")
+    check_seed("seed", config.seed)  # (the envs' rule: an int or a NumPy integer >= 0)
     hp = config.hyperparams()
     check_run_resources(config, hp, f"hyperparameters of mode {config.mode!r}")
     env = make_train_env(config.mode, hp, config.seed)
@@ -484,6 +486,7 @@ def read_run_files(run_dir: Path) -> tuple[TrainConfig, dict[str, Any]]:
         data = read_json_object(file, "run config", RUN_FILE_BYTES)
         config = TrainConfig.from_dict(data)
         config.run_dir = run_dir
+        check_seed("seed", config.seed)
         file = run_dir / "hyperparams.yml"
         try:
             text = read_bounded(file, RUN_FILE_BYTES, "hyperparameter file").decode("utf-8")
