@@ -124,10 +124,10 @@ def _uid() -> int | None:
     return os.getuid() if hasattr(os, "getuid") else None
 
 
-def private_dir_problem(path: Path | str) -> str | None:
+def private_dir_problem(path: Path | str, allow_group: bool = False) -> str | None:
     """Why ``path`` is not a folder only this user can write, or None: it must be a real folder
-    (not a symlink), owned by this user, and not writable by its group or by others.  (On a
-    system without user ids, such as Windows, nothing is checked.)"""
+    (not a symlink), owned by this user, and not writable by others, nor (unless ``allow_group``)
+    by its group.  (On a system without user ids, such as Windows, nothing is checked.)"""
     uid = _uid()
     if uid is None:
         return None
@@ -141,7 +141,7 @@ def private_dir_problem(path: Path | str) -> str | None:
         return "is not a folder"
     if st.st_uid != uid:
         return f"is owned by another user (uid {st.st_uid}; this process runs as uid {uid})"
-    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+    if st.st_mode & (stat.S_IWOTH if allow_group else stat.S_IWGRP | stat.S_IWOTH):
         who = "everyone" if st.st_mode & stat.S_IWOTH else "its group"
         return f"is writable by {who} (mode {stat.S_IMODE(st.st_mode):o})"
     return None

@@ -16,9 +16,10 @@ version), so any change compiles afresh:
 **A cache this user owns.**  numba's cache index files are pickles: whoever can write the cache
 folder can run code in every process that loads it.  A cache folder (the ``<hash>`` folder and
 the folder holding it) is therefore created with mode 0700 and used only when it is a real folder
-owned by this user and writable by no one else (:func:`quad_env._files.private_dir_problem`);
-one that is not (the predictable temporary one pre-created by another local user, say) is
-refused with a one-line warning and the next candidate tried.
+owned by this user (:func:`quad_env._files.private_dir_problem`), writable by no one else in the
+shared temporary directory and not writable by everyone elsewhere; one that is not (the
+predictable temporary one pre-created by another local user, say) is refused with a one-line
+warning and the next candidate tried.
 
 **A corrupt cache entry** (a truncated index or data file) is removed and its kernel compiled
 again, once, with a one-line warning (:data:`CORRUPT_NOTICE`); numba alone would raise the same
@@ -71,18 +72,20 @@ def core_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def _usable(path: Path) -> str | None:
+def _usable(path: Path, shared: bool) -> str | None:
     """Why ``path`` cannot be the cache folder, or None.  The folder holding it, then ``path``
-    itself, is created (mode 0700) if missing and must be private to this user (module
-    docstring); then a file is written in it: tried, not inferred from permission bits (which root
-    ignores, and which say nothing of a read-only file system).  An unwritable folder gives
-    ``""`` (nothing to warn about: the next candidate is tried)."""
+    itself, is created (mode 0700) if missing and must be this user's (module docstring): writable
+    by no one else in a ``shared`` place (the temporary directory), not writable by everyone in
+    the user's own (a group-writable cache there is the user's choice, e.g. a umask of 002).  Then a
+    file is written in it: tried, not inferred from permission bits (which root ignores, and which
+    say nothing of a read-only file system).  An unwritable folder gives ``""`` (nothing to warn
+    about: the next candidate is tried)."""
     for folder in (path.parent, path):
         try:
             folder.mkdir(parents=True, exist_ok=True, mode=0o700)
         except OSError:
             return ""
-        problem = private_dir_problem(folder)
+        problem = private_dir_problem(folder, allow_group=not shared)
         if problem is not None:
             return REFUSED_NOTICE.format(folder=folder, why=problem)
     try:
@@ -93,16 +96,17 @@ def _usable(path: Path) -> str | None:
     return None
 
 
-def _candidates(key: str) -> list[Path]:
+def _candidates(key: str) -> list[tuple[Path, bool]]:
+    """The cache folders tried, in order, each with whether it lies in a shared place."""
     uid = os.getuid() if hasattr(os, "getuid") else 0
-    return [_cache_root() / key, Path(tempfile.gettempdir()) / f"quadflc-numba-{uid}" / key]
+    return [(_cache_root() / key, False), (Path(tempfile.gettempdir()) / f"quadflc-numba-{uid}" / key, True)]
 
 
 def cache_dir() -> Path:
     """The hash-keyed directory the compiled core is cached in (see the module docstring)."""
     key = core_hash()
-    for path in _candidates(key):
-        problem = _usable(path)
+    for path, shared in _candidates(key):
+        problem = _usable(path, shared)
         if problem is None:
             return path
         if problem:

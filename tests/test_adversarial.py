@@ -799,6 +799,16 @@ def test_a_fallback_cache_folder_owned_by_another_user_is_refused(shared_tmp, mo
     assert any("owned by another user" in r.getMessage() for r in caplog.records)
 
 
+@pytest.mark.parametrize(("mode", "used"), [(0o700, True), (0o770, True), (0o777, False)])
+def test_the_users_own_cache_folder_may_be_group_writable_but_not_world_writable(shared_tmp, monkeypatch, tmp_path, mode, used):
+    home = tmp_path / "cache"
+    (home / "quadflc" / "numba").mkdir(parents=True)
+    (home / "quadflc" / "numba").chmod(mode)  # (a umask of 002 makes 0775 folders)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(home))
+    where = _numba_cache.cache_dir()
+    assert (where == home / "quadflc" / "numba" / _numba_cache.core_hash()) is used
+
+
 def test_a_symlinked_cache_folder_is_refused(shared_tmp, tmp_path):
     target = tmp_path / "elsewhere"
     target.mkdir(mode=0o700)
