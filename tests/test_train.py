@@ -72,10 +72,25 @@ def test_a_run_with_the_extended_observation_records_it_and_its_wall_times(tmp_p
     best = json.loads((config.run_dir / "best_model.json").read_text())
     assert final["observation_size"] == 54 and final["env_kwargs"]["observation"] == "extended"
     assert 0 < best["wall_time_s"] <= final["wall_time_s"]
+    # recorded as measured, not rounded (a tiny run's first evaluation comes within 0.05 s, which
+    # rounding to 0.1 s recorded as 0.0)
+    session = json.loads((config.run_dir / "run.json").read_text())["sessions"][-1]
+    for wall in (best["wall_time_s"], final["wall_time_s"], session["wall_time_s"]):
+        assert wall != round(wall, 3)
     policy = load_model(path, mode="rates")
     policy.for_env(QuadFLCEnv(control="rates", decimation=2, observation="extended"))
     with pytest.raises(ValueError, match="trained with observation"):
         policy.for_env(QuadFLCEnv(control="rates", decimation=2))
+
+
+def test_a_run_away_from_a_terminal_logs_its_progress(tmp_path, capsys):
+    config = TrainConfig(**{**tiny_config(tmp_path, total=512, eval_episodes=0).__dict__, "progress_bar": True})
+    train(config)
+    err = capsys.readouterr().err.splitlines()
+    run = f"training gains ({config.run_dir})"
+    assert err[0] == f"{run}: started (512 env steps)" and err[-1].startswith(f"{run}: done, 512 env steps in ")
+    percents = [int(line.split(": ")[1].split(" %")[0]) for line in err[1:-1]]
+    assert [p // 10 for p in percents] == list(range(1, 11))  # a line per 10 % (steps of 4 envs: 41 %, ...)
 
 
 @pytest.mark.parametrize("eval_episodes, ppo_kwargs", [(0, None), (2, None), (0, {"learning_rate": {"linear": [1e-3, 0.0]}}),
@@ -307,7 +322,7 @@ def test_ctrl_c_during_set_up_says_no_model_was_saved(tmp_path, monkeypatch):
 def test_compare_tiny_budget(tmp_path):
     from train.compare import run_comparison
 
-    table, rows = run_comparison(tmp_path, n_random=2, n_suite=0, figures=False, paper=False)
+    table, rows = run_comparison(tmp_path, n_in=2, n_suite=0, figures=False, paper=False)
     assert "flc-paper" in table and (tmp_path / "comparison.csv").exists() and (tmp_path / "episodes.csv").exists()
     names = {r["contender"] for r in rows}
     assert {"flc-paper", "pid"} <= names

@@ -11,7 +11,7 @@ writer per run: :mod:`train.rundir`); the config, the hyperparameters and their 
 in it; it then holds::
 
     config.json        the TrainConfig            hyperparams.yml  PPO and env settings used
-    run.json           seed, package versions, command line and wall time of each session
+    run.json           seed, package versions, command line and wall time (s, as measured) of each session
     checkpoints/       ckpt_<env steps>/ folders, each written whole (temp folder + os.replace)
     evaluations.csv    the held-out evaluation during training      tb/  TensorBoard logs
     model.zip + model.json            the final model (or the one saved on Ctrl-C)
@@ -63,12 +63,22 @@ from quad_env._files import read_bounded, read_json_object
 from quad_env._validation import check_seed
 from quad_env.envs.sb3 import QuadFLCSB3VecEnv
 from quad_env.scenarios import TaskDistribution
-from train.config import ANCHORED_POLICY, TrainConfig, check_hyperparams, env_kwargs, learning_rate, policy_class_name, policy_kwargs
+from train.config import (
+    ANCHORED_POLICY,
+    TrainConfig,
+    check_hyperparams,
+    env_kwargs,
+    learning_rate,
+    policy_class_name,
+    policy_kwargs,
+    training_distribution,
+)
 from train.evaluate import Contender, Episode, episode_set, evaluate, summarize
 from train.features import raw_adapter, wrap_train_env
 from train.limits import check_run_resources
 from train.models import PPOPolicy, atomic_write_bytes, library_versions, obs_stats, save_model
 from train.policies import AnchoredMlpPolicy, sync_anchor
+from train.progress import progress
 from train.resume_checks import DERIVED_BATCH_ARRAYS, SCRATCH_BATCH_ARRAYS, CheckpointError, read_checkpoint
 from train.rundir import RunLock
 
@@ -128,7 +138,9 @@ class TrainingCallback(BaseCallback):
         self.history: list[dict[str, Any]] = state.get("history", [])
         # training wall time (s) before this call to learn (a resumed run goes on from its checkpoint's)
         self.elapsed_before = float(state.get("elapsed_s", 0.0))
+        self.cpu_before = float(state.get("cpu_s", 0.0))
         self.session_start = time.perf_counter()
+        self.session_cpu_start = time.process_time()
         # the paper FLC on the same episodes: the reference line of eval/ise_position_mean
         flc = Contender("flc-paper", {"control": "gains"}, lambda env: ZeroPolicy())
         self.flc_ise = state.get("flc_ise") or (summarize(evaluate(flc, self.episodes, self.eval_env_kwargs))["ise_position_mean"]
@@ -136,14 +148,25 @@ class TrainingCallback(BaseCallback):
 
     def state(self) -> dict[str, Any]:
         return {"last_checkpoint": self.last_checkpoint, "last_eval": self.last_eval, "best_ise": self.best_ise,
-                "history": list(self.history), "flc_ise": self.flc_ise, "elapsed_s": self.elapsed()}
+                "history": list(self.history), "flc_ise": self.flc_ise, "elapsed_s": self.elapsed(), "cpu_s": self.cpu_elapsed()}
 
     def elapsed(self) -> float:
         """Training wall time so far (s), over all sessions of the run."""
         return self.elapsed_before + time.perf_counter() - self.session_start
 
+    def cpu_elapsed(self) -> float:
+        """Training CPU time so far (s, every thread of the process), over all sessions of the run."""
+        return self.cpu_before + time.process_time() - self.session_cpu_start
+
+    def record(self) -> dict[str, Any]:
+        """What a saved model's metadata records of its run: the seed, the distribution trained on
+        (whole, train.protocol), the training wrappers, and the wall and CPU time so far."""
+        return {"seed": self.config.seed, "training_distribution": training_distribution(self.config.mode, self.hp),
+                "wrappers": self.hp.get("wrappers"), "wall_time_s": self.elapsed(), "cpu_time_s": self.cpu_elapsed()}
+
     def _on_training_start(self) -> None:
         self.session_start = time.perf_counter()
+        self.session_cpu_start = time.process_time()
 
     def _on_step(self) -> bool:
         return True
@@ -185,9 +208,28 @@ class TrainingCallback(BaseCallback):
         if score < self.best_ise:
             self.best_ise = score
             save_model(self.model, self.run_dir / "best_model.zip", mode=self.config.mode, env_kwargs=self.hp["env"],
-                       vec_normalize=self.model.get_vec_normalize_env(), seed=self.config.seed, evaluation=row,
-                       wall_time_s=round(self.elapsed(), 1))
+                       vec_normalize=self.model.get_vec_normalize_env(), evaluation=row, **self.record())
         return row
+
+
+class ProgressCallback(BaseCallback):
+    """The run's progress in env steps (:mod:`train.progress`: a bar on a terminal, a line every
+    10 % and every 30 s elsewhere), from the steps a resumed run had done to its total budget."""
+
+    def __init__(self, description: str, total: int) -> None:
+        super().__init__()
+        self.bar = progress(description, total, unit="env steps")
+
+    def _on_training_start(self) -> None:
+        self.bar.update(completed=self.model.num_timesteps)
+        self.bar.start()
+
+    def _on_step(self) -> bool:
+        self.bar.update(completed=self.model.num_timesteps)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
 
 
 class ZeroPolicy:
@@ -544,17 +586,21 @@ def _learn(model: PPO, config: TrainConfig, hp: dict[str, Any], callback: Traini
     run_dir = config.run_dir
     t0 = time.perf_counter()
     final = run_dir / "model.zip"
+    bar = ProgressCallback(f"training {config.mode} ({run_dir})", int(hp["total_timesteps"])) if config.progress_bar else None
     try:
         if steps > 0:
-            model.learn(steps, callback=callback, reset_num_timesteps=reset, progress_bar=config.progress_bar,
+            model.learn(steps, callback=[callback] + ([bar] if bar is not None else []), reset_num_timesteps=reset,
                         tb_log_name="ppo")
     except KeyboardInterrupt:
         save_model(model, final, mode=config.mode, env_kwargs=hp["env"], vec_normalize=model.get_vec_normalize_env(),
-                   seed=config.seed, interrupted=True)
-        update_last_session(run_dir, wall_time_s=round(time.perf_counter() - t0, 1), interrupted_at=int(model.num_timesteps))
+                   interrupted=True, **callback.record())
+        update_last_session(run_dir, wall_time_s=time.perf_counter() - t0, interrupted_at=int(model.num_timesteps))
         raise TrainingInterrupted(final) from None
+    finally:
+        if bar is not None:
+            bar.bar.close(ok=False)  # (a run that ended normally closed it already)
     evaluation = callback.run_evaluation() if config.eval_episodes and steps > 0 else None
     save_model(model, final, mode=config.mode, env_kwargs=hp["env"], vec_normalize=model.get_vec_normalize_env(),
-               seed=config.seed, evaluation=evaluation, wall_time_s=round(callback.elapsed(), 1))
-    update_last_session(run_dir, wall_time_s=round(time.perf_counter() - t0, 1), finished_at=int(model.num_timesteps))
+               evaluation=evaluation, **callback.record())
+    update_last_session(run_dir, wall_time_s=time.perf_counter() - t0, finished_at=int(model.num_timesteps))
     return final

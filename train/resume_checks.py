@@ -302,7 +302,12 @@ def check_state(file: Path, state: Any, *, model, config, hp: dict[str, Any], ve
     if state["score"] is not None and not _finite(state["score"]):
         raise CheckpointError(file, f"score must be null or a finite number, has {state['score']!r}")
 
-    cb = _keys(file, "callback", state["callback"], ("last_checkpoint", "last_eval", "best_ise", "history", "flc_ise", "elapsed_s"))
+    cb = state["callback"]
+    if isinstance(cb, dict) and "cpu_s" in cb:  # (the training CPU time, not in checkpoints written before it was kept)
+        if not (_finite(cb["cpu_s"]) and cb["cpu_s"] >= 0):
+            raise CheckpointError(file, f"callback.cpu_s must be a finite number >= 0, has {cb['cpu_s']!r}")
+        cb = {k: v for k, v in cb.items() if k != "cpu_s"}
+    _keys(file, "callback", cb, ("last_checkpoint", "last_eval", "best_ise", "history", "flc_ise", "elapsed_s"))
     _int_in(file, "callback.last_checkpoint", cb["last_checkpoint"], 0, n)
     _int_in(file, "callback.last_eval", cb["last_eval"], 0, n)
     history = cb["history"]
