@@ -7,9 +7,12 @@ from pathlib import Path
 
 import click
 
-from quadflc.common import OutputFile, console, err_console, writing_to
+from quadflc.common import OutputDir, OutputFile, console, err_console, os_error_text, writing_to
+from train.limits import MAX_EVAL_EPISODES
 
 SPACES = ("flc", "flc-inputs", "pid", "pid-bandwidths")
+#: the most candidates of a generation (each holds a gain set and its episodes' results)
+MAX_POPSIZE = 10_000
 BUDGETS = ("tiny", "small", "default")
 
 
@@ -28,11 +31,12 @@ def command_line(space: str, **options) -> str:
 @click.argument("space", type=click.Choice(SPACES))
 @click.option("--budget", type=click.Choice(BUDGETS), default="default", show_default=True,
               help="Tuning episodes, popsize, generations: tiny 4/4/3, small 16/8/10, default 256/12/40.")
-@click.option("--episodes", type=click.IntRange(1), default=None, help="Tuning episodes per evaluation (overrides --budget).")
-@click.option("--popsize", type=click.IntRange(2), default=None, help="Candidates per generation (overrides --budget).")
+@click.option("--episodes", type=click.IntRange(1, MAX_EVAL_EPISODES), default=None,
+              help="Tuning episodes per evaluation (overrides --budget).")
+@click.option("--popsize", type=click.IntRange(2, MAX_POPSIZE), default=None, help="Candidates per generation (overrides --budget).")
 @click.option("--generations", type=click.IntRange(1), default=None, help="Generations (overrides --budget).")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of CMA-ES.")
-@click.option("--run-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+@click.option("--run-dir", type=OutputDir(), default=None,
               help="Run folder: config.json, generations.jsonl, gain_set.json (default runs/cmaes-SPACE-sSEED).")
 @click.option("--resume", is_flag=True, help="Continue the run in the run folder (the same SPACE, budget and seed).")
 @click.option("--out", type=OutputFile((".json",)), default=None, metavar="FILE",
@@ -45,12 +49,13 @@ def tune_command(space: str, budget: str, episodes: int | None, popsize: int | N
     'pid' the PID's Kp, Ki, Kd per loop group, 'pid-bandwidths' its four bandwidths.
 
     The objective is the mean failure-charged position ISE plus 0.01 x effort.  Every generation
-    is logged to the run folder; Ctrl-C loses at most the generation in progress and --resume
-    continues bit-identically.  The result is checked on 200 held-out episodes (the comparison's)
+    is logged to the run folder (one run at a time: a second one is refused while it is locked);
+    Ctrl-C loses at most the generation in progress and --resume continues bit-identically.  The result is checked on 200 held-out episodes (the comparison's)
     and the paper scenarios, and written with its provenance to RUN_DIR/gain_set.json (and --out).
     """
     from train.cmaes import config_from, default_run_dir, run, summary_line
     from train.progress import progress
+    from train.rundir import RunDirInUseError, RunLock
 
     config = config_from(space, budget, episodes, popsize, generations, seed)
     folder = run_dir or default_run_dir(config)
@@ -60,7 +65,7 @@ def tune_command(space: str, budget: str, episodes: int | None, popsize: int | N
         if out is not None:
             with writing_to("--out", out):
                 out.parent.mkdir(parents=True, exist_ok=True)
-        with progress(f"CMA-ES on {space}", config.budget.generations, unit="generations") as bar:
+        with RunLock(folder), progress(f"CMA-ES on {space}", config.budget.generations, unit="generations") as bar:
 
             def advance(record: dict) -> None:
                 bar.advance(1)
@@ -70,5 +75,9 @@ def tune_command(space: str, budget: str, episodes: int | None, popsize: int | N
     except KeyboardInterrupt:
         err_console.print(f"interrupted: the finished generations are in {folder}/; --resume continues", highlight=False)
         raise SystemExit(130) from None
+    except RunDirInUseError as exc:
+        raise click.ClickException(str(exc)) from exc
+    except OSError as exc:  # a read-only or full run folder (or --out)
+        raise click.ClickException(os_error_text(exc)) from exc
     console.print(summary_line(result), highlight=False)
     err_console.print(f"gain set written to {folder}/gain_set.json" + (f" and {out}" if out is not None else ""), highlight=False)
