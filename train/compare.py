@@ -353,6 +353,27 @@ def matrix_table(rows: Sequence[dict[str, Any]], sets: Sequence[str], info: dict
     return "\n".join(lines) + "\n"
 
 
+def compact_tier_table(rows: Sequence[dict[str, Any]], info: dict[str, Any]) -> str:
+    """The README's form of :func:`tier_table`: the geometric mean and the failures out of
+    distribution, the change and the failures in distribution, the paper scenarios' geometric mean
+    and requirements."""
+    by = {(r["set"], r["contender"]): r for r in rows}
+    names = list(dict.fromkeys(r["contender"] for r in rows))
+    paper = [s for s in PAPER_SCENARIOS if any(r["set"] == s for r in rows)]
+    lines = ["| controller | OOD: geo. mean | OOD: failed [95 % CI] | in-dist. | in-dist.: failed | paper: geo. mean "
+             "| paper: requirements met |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for name in names:
+        pooled, ind = by.get((POOLED, name)), by.get((IN_DISTRIBUTION, name))
+        cells = [marked(name, info)]
+        cells += [f"{pooled['geomean_ratio']:.2f}x", _failure_rate(pooled)] if pooled else ["", ""]
+        change = "0" if name == BASELINE else f"{ind['ise_vs_flc_paper_pct']:+.0f} %" if ind else ""
+        cells += [change, _failures(ind)] if ind else ["", ""]
+        cells += ([f"{geometric_mean([by[(s, name)]['ise_ratio'] for s in paper]):.2f}x", _requirements(by, paper, name)]
+                  if paper else ["", ""])
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def tier_table(rows: Sequence[dict[str, Any]], info: dict[str, Any]) -> str:
     """One line per contender, the tiers side by side: out-of-distribution (the geometric mean of
     the group ratios, the pooled change, the worst group, the failures with the upper end of
@@ -446,9 +467,11 @@ def reading(rows: Sequence[dict[str, Any]], info: dict[str, Any], detail: bool =
     paper = [s for s in PAPER_SCENARIOS if any(r["set"] == s for r in rows)]
     best = _best(rows, POOLED, "geomean_ratio")
     if best:
-        lines.append(f"* **Out-of-distribution** (the suite): best {marked(best['contender'], info)}, geometric mean of its group "
-                     f"ratios {best['geomean_ratio']:.2f}x the paper FLC's ISE (pooled {_change(best)}), "
-                     f"{_failure_rate(best)} episodes failed.")
+        safest, lowest = _best(rows, POOLED, "failures"), _best(rows, POOLED)
+        lines.append(f"* **Out-of-distribution** (the suite): best by the geometric mean of the group ratios "
+                     f"{marked(best['contender'], info)}, {best['geomean_ratio']:.2f}x the paper FLC's ISE (pooled {_change(best)}, "
+                     f"{_failures(best)} failed); fewest failures {marked(safest['contender'], info)}, {_failure_rate(safest)}; "
+                     f"lowest pooled ISE {marked(lowest['contender'], info)}, {_change(lowest)}.")
     best = _best(rows, IN_DISTRIBUTION)
     if best:
         lines.append(f"* **In-distribution** (the training distribution, fresh seeds): best {marked(best['contender'], info)}, "
@@ -472,6 +495,27 @@ def reading(rows: Sequence[dict[str, Any]], info: dict[str, Any], detail: bool =
             b = _best(rows, s)
             lines.append(f"* best on {s}: {marked(b['contender'], info)} ({_change(b)}, {_failures(b)} failed)")
     return lines
+
+
+def best_line(rows: Sequence[dict[str, Any]], info: dict[str, Any]) -> str:
+    """The README's one line on the best contender of each tier (made from the rows)."""
+    by = {(r["set"], r["contender"]): r for r in rows}
+    names = list(dict.fromkeys(r["contender"] for r in rows))
+    parts = []
+    best = _best(rows, POOLED, "geomean_ratio")
+    if best:
+        safest = _best(rows, POOLED, "failures")
+        parts.append(f"out of distribution {marked(best['contender'], info)} ({best['geomean_ratio']:.2f}x, {_failures(best)} failed; "
+                     f"fewest failures: {marked(safest['contender'], info)}, {_failures(safest)})")
+    best = _best(rows, IN_DISTRIBUTION)
+    if best:
+        parts.append(f"in distribution {marked(best['contender'], info)} ({best['ise_vs_flc_paper_pct']:+.0f} %)")
+    paper = [s for s in PAPER_SCENARIOS if any(r["set"] == s for r in rows)]
+    if paper:
+        geo = {n: geometric_mean([by[(s, n)]["ise_ratio"] for s in paper]) for n in names}
+        top = min(geo, key=geo.get)
+        parts.append(f"on the paper scenarios {marked(top, info)} ({geo[top]:.2f}x)")
+    return "**Best** " + "; ".join(parts) + "." if parts else ""
 
 
 def failed_by_all_lines(info: dict[str, Any]) -> list[str]:
@@ -549,19 +593,16 @@ def results_document(rows: Sequence[dict[str, Any]], info: dict[str, Any], model
 def readme_block(rows: Sequence[dict[str, Any]], info: dict[str, Any]) -> str:
     """The README's results section (between README_MARKERS): the tiers, out-of-distribution first, and the reading."""
     groups = [s for s in dict.fromkeys(r["set"] for r in rows) if s in GROUP_NAMES]
-    out = [f"Every controller scored by `train/evaluate.py` on the same unseen episodes, dt = {info['dt']} s, each at its own "
-           "control rate (its decimation), by the failure-charged ISE of the position error (a crash is charged the 5-m "
-           "limit squared for every second it did not fly; [docs/scoring.md](docs/scoring.md)). Every contender is trained or "
-           f"tuned on protocol {info['protocol']}, the env's default random task and vehicle randomisation. "
-           f"**Out-of-distribution**: {len(groups)} groups of {info['n_suite']} episodes ({', '.join(groups)}), each beyond "
-           f"the training distribution on a named axis; **in-distribution**: {info['n_in_distribution']} fresh episodes of it; "
-           "**paper**: the four paper scenarios, with the paper's requirements each controller meets "
-           "([docs/fidelity.md](docs/fidelity.md#what-the-project-measured)). Ratios and changes are against the paper FLC "
-           "(below 1, or negative, is better).",
-           "", tier_table(rows, info), "![scoreboard](docs/figures/scoreboard.png)", "",
-           *reading(rows, info, detail=False), "",
-           "Per controller and group, with medians and 95 % intervals: [train/RESULTS.md](train/RESULTS.md). "
-           "The paper FLC on the disturbed ellipse (`quadflc fly paper-ellipse-disturbed --plot FILE`):", "",
+    out = [f"Every controller on the same unseen episodes (dt = {info['dt']} s, each at its own rate), scored by the "
+           f"failure-charged ISE ([scoring](docs/scoring.md)), each trained or tuned on protocol {info['protocol']} (the env's "
+           f"default task and vehicle randomisation). **OOD**: {len(groups)} groups of {info['n_suite']} episodes beyond it "
+           f"({', '.join(groups)}); **in-dist.**: {info['n_in_distribution']} fresh episodes of it; **paper**: the four "
+           "scenarios and their [requirements](docs/fidelity.md#what-the-project-measured). Against the paper FLC: the "
+           "geometric mean of the per-group ISE ratios, the change of the mean ISE (lower is better).",
+           "", compact_tier_table(rows, info), "![scoreboard](docs/figures/scoreboard.png)", "",
+           best_line(rows, info), "",
+           "Every group, median and interval: [train/RESULTS.md](train/RESULTS.md). The paper FLC on the disturbed ellipse "
+           "(`quadflc fly paper-ellipse-disturbed --plot FILE`):", "",
            f"![the paper FLC on the disturbed ellipse]({FIGURES.as_posix()}/{FLIGHT_FIGURE})"]
     return "\n".join(out) + "\n"
 

@@ -39,7 +39,8 @@
 # often).  Its observation holds the heading-frame errors, the rotation matrix, the reference 0.25,
 # 0.5 and 1 s ahead, the last action, and the position-error integral in the world and heading
 # frames (without the integral a policy keeps a steady error on a vehicle heavier or lighter than it
-# is told).
+# is told).  Seed 0 on v1: 1 of 500 validation episodes failed, 1.00x the paper FLC's ISE; it spins
+# about its vertical axis (yaw ISE 32.5 rad^2 s, the FLC's 0.042).
 #
 # Regenerate a shipped model (the seeds and results: train/RESULTS.md, docs/training.md):
 #   quadflc train <mode> --seed <seed> --run-dir RUN --no-progress --eval-freq 500000 --eval-episodes 96 --checkpoint-freq 1000000
@@ -126,7 +127,9 @@ direct:
 # spin shaping terms (reward_weights) and a crash at 10x the termination penalty.  The learning rate
 # 1.5e-4 (5 epochs) kept the held-out score improving to the end of 16M steps on a wider task
 # distribution; at 3e-4 and 10 epochs it peaked near 3.5M and degraded.  With the yaw weight at 0.3
-# or 1 instead of 0.1 its position error doubled and the yaw stayed poor.
+# or 1 instead of 0.1 its position error doubled and the yaw stayed poor.  Seed 0 on v1: 0 of 500
+# validation episodes failed (its best_model, at 15.2M steps: 1), 0.58x the paper FLC's ISE; it lets
+# the heading drift (yaw ISE 13.7 rad^2 s).
 rates:
   protocol: v1
   total_timesteps: 16000000
