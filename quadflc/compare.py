@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from quadflc.common import OutputDir, err_console, writing_to
+from train.limits import MAX_EVAL_EPISODES
 
 
 @click.command("compare", short_help="FLCs, PIDs and PPO on the same episodes, in three tiers; tables, figures.")
@@ -16,9 +17,9 @@ from quadflc.common import OutputDir, err_console, writing_to
 @click.option("--budget", type=click.Choice(["tiny", "small", "full"]), default="full", show_default=True,
               help="Episodes of the in-distribution test set and per out-of-distribution group: tiny 8 and 2, "
                    "small 64 and 8, full 500 and 64.")
-@click.option("--episodes", type=click.IntRange(0), default=None,
+@click.option("--episodes", type=click.IntRange(0, MAX_EVAL_EPISODES), default=None,
               help="Episodes of the in-distribution test set (overrides --budget; 0 skips it).")
-@click.option("--suite-episodes", type=click.IntRange(0), default=None,
+@click.option("--suite-episodes", type=click.IntRange(0, MAX_EVAL_EPISODES), default=None,
               help="Episodes per out-of-distribution group (overrides --budget; 0 skips the suite).")
 @click.option("--model", "models", multiple=True, metavar="MODE=PATH", callback=lambda ctx, param, value: parse_models(value),
               help="Score this PPO model (a .zip with its metadata JSON beside it, e.g. from python -m train.zoo import) "
@@ -44,6 +45,11 @@ def compare_command(out_dir: Path, budget: str, episodes: int | None, suite_epis
     n_in, n_suite = BUDGETS[budget]
     n_in = n_in if episodes is None else episodes
     n_suite = n_suite if suite_episodes is None else suite_episodes
+    from train.suite import GROUPS
+
+    if n_suite * len(GROUPS) > MAX_EVAL_EPISODES:
+        raise click.BadParameter(f"{n_suite} per group is {n_suite * len(GROUPS):,} episodes over the {len(GROUPS)} groups; "
+                                 f"at most {MAX_EVAL_EPISODES:,} in all", param_hint="'--suite-episodes'")
     t0 = time.perf_counter()
     with writing_to("--out", out_dir):
         table, rows = run_comparison(out_dir, n_in, n_suite, models=chosen_models(models, MODELS_DIR),

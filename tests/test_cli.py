@@ -434,6 +434,22 @@ def test_compare_tiny_budget_writes_the_tables(tmp_path):
     assert {r["set"] for r in rows} >= {"paper-step", "in-distribution", "faster", "slow-rotor", "upsets",
                                          "out-of-distribution (pooled)"}
     assert all(math.isfinite(float(r["ise_position_mean"])) for r in rows if r["contender"] == "flc-paper")
+    # piped: every Markdown row whole on its line (not wrapped at a terminal width), the tables as written
+    rows_out = [line for line in result.stdout.splitlines() if line.startswith("|")]
+    assert rows_out and all(line.endswith("|") for line in rows_out) and max(map(len, rows_out)) > 200
+    assert result.stdout.strip() == table.strip()
+    # and progress on stderr, as log lines: the start, every 10 % and the end
+    progress = [line for line in result.stderr.splitlines() if line.startswith("comparing:")]
+    assert progress[0].startswith("comparing: started") and progress[-1].startswith("comparing: done") and len(progress) >= 5
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (("--episodes", "100001"), "'--episodes'"),
+    (("--suite-episodes", "9000"), "162,000 episodes over the 18 groups"),
+])
+def test_compare_refuses_episode_counts_beyond_the_bound(args, message):
+    result = run_cli("compare", "--no-figures", *args)
+    assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
 
 
 def test_fly_the_pid_with_its_cmaes_gain_set(tmp_path):

@@ -593,7 +593,7 @@ def results_document(rows: Sequence[dict[str, Any]], info: dict[str, Any], model
 def readme_block(rows: Sequence[dict[str, Any]], info: dict[str, Any]) -> str:
     """The README's results section (between README_MARKERS): the tiers, out-of-distribution first, and the reading."""
     groups = [s for s in dict.fromkeys(r["set"] for r in rows) if s in GROUP_NAMES]
-    out = [f"Every controller on the same unseen episodes (dt = {info['dt']} s, each at its own rate), scored by the "
+    out = [f"Every controller on the same unseen episodes (dt = {info['dt']} s, each acting at its own decimation), scored by the "
            f"failure-charged ISE ([scoring](docs/scoring.md)), each trained or tuned on protocol {info['protocol']} (the env's "
            f"default task and vehicle randomisation). **OOD**: {len(groups)} groups of {info['n_suite']} episodes beyond it "
            f"({', '.join(groups)}); **in-dist.**: {info['n_in_distribution']} fresh episodes of it; **paper**: the four "
