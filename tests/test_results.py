@@ -72,7 +72,7 @@ def test_publish_writes_the_documents_from_a_comparison(tmp_path):
     publish_results(out, repo)
     readme = (repo / "README.md").read_text()
     assert readme.startswith("# title") and readme.endswith("after\n") and "old" not in readme
-    assert "failure-charged" in readme and "Out-of-distribution" in readme and "geometric mean" in readme
+    assert "failure-charged" in readme and "**OOD**" in readme and "geometric mean" in readme and "**Best** out of distribution" in readme
     text = (repo / "train" / "RESULTS.md").read_text()
     for g in GROUPS:
         assert f"| {g.name} |" in text
