@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from baselines.fuzzy import FLCCascade
+from quad_env import _files as files_mod
 from quad_env.envs.env import QuadFLCEnv
 from quad_env.scenarios import ParamRandomization
 from quad_env.simulate import simulate
@@ -101,7 +102,7 @@ def test_resume_after_a_crash_inside_a_checkpoint_save_matches_the_uninterrupted
     reference = params_of(train(tiny_config(tmp_path, name="uninterrupted", eval_episodes=eval_episodes, ppo_kwargs=ppo_kwargs)))
 
     # the second checkpoint save is interrupted (Ctrl-C) after its temporary file is written, before os.replace
-    real_replace = models_mod.os.replace
+    real_replace = files_mod.os.replace
     calls = {"n": 0}
 
     def interrupted_replace(src, dst):
@@ -111,12 +112,12 @@ def test_resume_after_a_crash_inside_a_checkpoint_save_matches_the_uninterrupted
                 raise KeyboardInterrupt
         return real_replace(src, dst)
 
-    monkeypatch.setattr(models_mod.os, "replace", interrupted_replace)
+    monkeypatch.setattr(files_mod.os, "replace", interrupted_replace)
     config = tiny_config(tmp_path, name="interrupted", eval_episodes=eval_episodes, ppo_kwargs=ppo_kwargs)
     with pytest.raises(TrainingInterrupted) as info:
         train(config)
     assert info.value.model_path == config.run_dir / "model.zip"
-    monkeypatch.setattr(models_mod.os, "replace", real_replace)
+    monkeypatch.setattr(files_mod.os, "replace", real_replace)
 
     ckpt_dir = config.run_dir / "checkpoints"
     assert [p.name for p in ckpt_dir.iterdir()] == ["ckpt_000000000128"]  # no torn or temporary folder left

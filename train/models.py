@@ -31,9 +31,7 @@ import contextlib
 import io
 import json
 import math
-import os
 import platform
-import tempfile
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -43,12 +41,12 @@ from typing import Any
 
 import numpy as np
 
-from quad_env._files import read_json_object
+from quad_env._files import atomic_write_bytes, read_json_object
 from quad_env.core import OBS_SIZE
 from train.config import ANCHORED_POLICY, MODES, check_env_kwargs, policy_class_name, policy_kwargs, policy_kwargs_section
 from train.config import env_kwargs as env_kwargs_of
 from train.limits import check_network, network_size
-from train.sb3_guard import guard_zip
+from train.sb3_guard import guard_zip, parse_data
 
 #: version 2 adds ``policy`` and ``policy_kwargs``, which loading without unpickling needs
 METADATA_FORMAT = 2
@@ -102,23 +100,6 @@ def library_versions() -> dict[str, str | None]:
 def metadata_path(model_path: Path) -> Path:
     return Path(model_path).with_suffix(".json")
 
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file in ``path``'s directory, then ``os.replace`` it, so a
-    reader (or a crash) never sees a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; these are ordinary shareable files
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def obs_stats(vec_normalize) -> dict[str, Any] | None:
@@ -402,12 +383,7 @@ def read_zip_members(path: Path, min_policy_bytes: int = 0) -> dict[str, bytes]:
 def sb3_data(raw: bytes, path: Path) -> dict[str, Any]:
     """SB3's ``data`` member parsed as JSON, without its ``:serialized:`` (cloudpickle) entries:
     the loader rebuilds what it needs of them from the metadata and ignores the rest."""
-    try:
-        data = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: the zip's 'data' member is not JSON ({exc})") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: the zip's 'data' member must be a JSON object, got {type(data).__name__}")
+    data = parse_data(raw, str(path))
     return {k: v for k, v in data.items() if not (isinstance(v, dict) and ":serialized:" in v)}
 
 

@@ -59,7 +59,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
-from quad_env._files import read_bounded, read_json_object
+from quad_env._files import atomic_write_bytes, read_bounded, read_json_object
 from quad_env._validation import check_seed
 from quad_env.envs.sb3 import QuadFLCSB3VecEnv
 from quad_env.scenarios import TaskDistribution
@@ -76,7 +76,7 @@ from train.config import (
 from train.evaluate import Contender, Episode, episode_set, evaluate, summarize
 from train.features import raw_adapter, wrap_train_env
 from train.limits import check_run_resources
-from train.models import PPOPolicy, atomic_write_bytes, library_versions, obs_stats, save_model
+from train.models import PPOPolicy, library_versions, obs_stats, save_model
 from train.policies import AnchoredMlpPolicy, sync_anchor
 from train.progress import progress
 from train.resume_checks import DERIVED_BATCH_ARRAYS, SCRATCH_BATCH_ARRAYS, CheckpointError, read_checkpoint

@@ -66,13 +66,19 @@ GUARD_ENTRY = {
 }
 
 
-def _guarded_data(raw: bytes, where: str) -> bytes:
+def parse_data(raw: bytes, where: str) -> dict:
+    """SB3's ``data`` member of a model zip, parsed as a JSON object (ValueError naming ``where``)."""
     try:
         data = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"{where}: the zip's 'data' member is not JSON ({exc})") from None
     if not isinstance(data, dict):
         raise ValueError(f"{where}: the zip's 'data' member must be a JSON object, got {type(data).__name__}")
+    return data
+
+
+def _guarded_data(raw: bytes, where: str) -> bytes:
+    data = parse_data(raw, where)
     data.pop(GUARD_KEY, None)
     return json.dumps({GUARD_KEY: GUARD_ENTRY, **data}, indent=4).encode()  # (SB3 writes data with indent=4)
 
@@ -107,7 +113,8 @@ def is_guarded(path: Path | str) -> bool:
 def guard_file(path: Path | str) -> bool:
     """Convert the QuadFLC model zip at ``path`` in place (atomically); False if it already was.
     ValueError for a path that is not an SB3 zip with a metadata JSON beside it."""
-    from train.models import atomic_write_bytes, metadata_path
+    from quad_env._files import atomic_write_bytes
+    from train.models import metadata_path
 
     path = Path(path)
     if path.suffix != ".zip" or not path.is_file():
